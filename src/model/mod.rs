@@ -1,0 +1,23 @@
+//! The PE hybrid arm model (MODEL.md sections 1-6).
+//!
+//! - [`params`]: the typed, validated model parameters (`params/model.yaml`).
+//! - [`pam`]: the PAM force map, forward (eq. 2) and inverse (eq. 6), with laxity and tendon spring.
+//! - [`limits`]: the PAM torque limit and saturation (eq. 11).
+//! - [`valve`]: the valve lag factor of eq. 10.
+//! - [`dynamics`]: the planner's discrete dynamics (eq. 12) with analytic derivatives.
+
+pub mod dynamics;
+pub mod limits;
+pub mod pam;
+pub mod params;
+pub mod valve;
+
+pub use dynamics::HybridDynamics;
+pub use limits::TorqueLimits;
+pub use pam::PamMap;
+pub use params::{ModelParams, ParamError};
+
+/// Planner state `x = [theta, theta_dot, tau_p]` (rad, rad/s, N m).
+pub type State = nalgebra::SVector<f64, 3>;
+/// Planner control `u = [u1, tau_m]`: the valve step (N m) and the motor torque (N m).
+pub type Control = nalgebra::SVector<f64, 2>;

@@ -1,0 +1,391 @@
+//! The simulated arm: the forward PAM model (pressure following its command with time
+//! constant C, force from eq. 2 at alpha*, torque r F limited as in eq. 11), the motor with
+//! its limit, gravity and friction.
+//!
+//! Integration: classical Runge-Kutta 4 on `(theta, theta_dot, pressure)` with the commands
+//! held over the sample (zero-order hold, as the real regulator and current driver see
+//! them), over `substeps` sub-steps per call. RK4 because the dynamics are smooth between
+//! the few kinks of the torque limit, so 1 ms sub-steps leave an error far below sensor
+//! noise (the test checks convergence against a much finer step), while semi-implicit Euler
+//! at the same cost would drift in energy over a 10 s swing.
+
+use super::noise::Gaussian;
+use super::{Command, Measurement, Plant, PlantError};
+use crate::model::{ModelParams, PamMap, TorqueLimits};
+use serde::{Deserialize, Serialize};
+
+/// Sensor noise standard deviations (0 = noiseless) and the generator's seed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseConfig {
+    /// Encoder [rad].
+    pub angle_std: f64,
+    /// Velocity estimate [rad/s].
+    pub velocity_std: f64,
+    /// Pressure sensor [MPa].
+    pub pressure_std: f64,
+    /// Load cell [N].
+    pub force_std: f64,
+    pub seed: u64,
+}
+
+impl Default for NoiseConfig {
+    fn default() -> Self {
+        Self {
+            angle_std: 0.0,
+            velocity_std: 0.0,
+            pressure_std: 0.0,
+            force_std: 0.0,
+            seed: 1,
+        }
+    }
+}
+
+/// Simulation settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    /// RK4 sub-steps per `advance` of one sample. Default 4 (1 ms at 250 Hz).
+    pub substeps: usize,
+    /// Motor torque limit [N m]. Default 300.
+    pub motor_limit: f64,
+    /// Initial angle [rad].
+    pub initial_angle: f64,
+    /// Initial velocity [rad/s].
+    pub initial_velocity: f64,
+    /// Initial PAM pressure [MPa].
+    pub initial_pressure: f64,
+    pub noise: NoiseConfig,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            substeps: 4,
+            motor_limit: 300.0,
+            initial_angle: 0.0,
+            initial_velocity: 0.0,
+            initial_pressure: 0.0,
+            noise: NoiseConfig::default(),
+        }
+    }
+}
+
+/// The simulated PE hybrid arm.
+#[derive(Debug, Clone)]
+pub struct SimPlant {
+    model: ModelParams,
+    config: SimConfig,
+    pam: PamMap,
+    limits: TorqueLimits,
+    time: f64,
+    theta: f64,
+    theta_dot: f64,
+    pressure: f64,
+    command: Command,
+    locked: Option<f64>,
+    noise: Gaussian,
+}
+
+impl SimPlant {
+    /// A plant at the configured initial state; `model` is assumed validated.
+    pub fn new(model: &ModelParams, config: &SimConfig) -> Self {
+        Self {
+            model: *model,
+            config: *config,
+            pam: PamMap::new(&model.pam),
+            limits: TorqueLimits::new(&model.limits),
+            time: 0.0,
+            theta: config.initial_angle,
+            theta_dot: config.initial_velocity,
+            pressure: config.initial_pressure,
+            command: Command {
+                pressure: config.initial_pressure,
+                motor_torque: 0.0,
+            },
+            locked: None,
+            noise: Gaussian::new(config.noise.seed),
+        }
+    }
+
+    /// Holds the joint at `theta` (a calibration rig), or frees it with `None`.
+    pub fn lock_joint(&mut self, theta: Option<f64>) {
+        self.locked = theta;
+        if let Some(t) = theta {
+            self.theta = t;
+            self.theta_dot = 0.0;
+        }
+    }
+
+    /// Sets the true state.
+    pub fn set_state(&mut self, theta: f64, theta_dot: f64, pressure: f64) {
+        self.theta = theta;
+        self.theta_dot = theta_dot;
+        self.pressure = pressure;
+    }
+
+    /// The true (noise-free) `(theta, theta_dot, pressure)`.
+    pub fn true_state(&self) -> (f64, f64, f64) {
+        (self.theta, self.theta_dot, self.pressure)
+    }
+
+    /// The delivered PAM torque and the wire force at a pressure and angle.
+    fn pam_output(&self, pressure: f64, theta: f64) -> (f64, f64) {
+        let f = self.pam.force_at(pressure, theta).value;
+        (
+            self.limits
+                .saturate(self.pam.params().pulley_radius * f, theta)
+                .value,
+            f,
+        )
+    }
+
+    fn derivative(&self, s: [f64; 3]) -> [f64; 3] {
+        let [theta, theta_dot, pressure] = s;
+        let p_dot = (self.command.pressure - pressure) / self.model.valve.time_constant;
+        if self.locked.is_some() {
+            return [0.0, 0.0, p_dot];
+        }
+        let (tau_pam, _) = self.pam_output(pressure, theta);
+        let a = &self.model.arm;
+        let accel = (tau_pam + self.command.motor_torque - a.friction * theta_dot
+            + self.model.gravity_sign() * self.model.mgl() * theta.sin())
+            / a.inertia;
+        [theta_dot, accel, p_dot]
+    }
+
+    fn rk4(&self, s: [f64; 3], h: f64) -> [f64; 3] {
+        let add =
+            |a: [f64; 3], b: [f64; 3], c: f64| [a[0] + c * b[0], a[1] + c * b[1], a[2] + c * b[2]];
+        let k1 = self.derivative(s);
+        let k2 = self.derivative(add(s, k1, h / 2.0));
+        let k3 = self.derivative(add(s, k2, h / 2.0));
+        let k4 = self.derivative(add(s, k3, h));
+        [0, 1, 2].map(|i| s[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]))
+    }
+}
+
+impl Plant for SimPlant {
+    fn read(&mut self) -> Result<Measurement, PlantError> {
+        let n = self.config.noise;
+        let (_, force) = self.pam_output(self.pressure, self.theta);
+        let mut noisy = |std: f64| {
+            if std > 0.0 {
+                std * self.noise.sample()
+            } else {
+                0.0
+            }
+        };
+        let force_meas = (force + noisy(n.force_std)).max(0.0);
+        let theta_meas = self.theta + noisy(n.angle_std);
+        let theta_dot_meas = self.theta_dot + noisy(n.velocity_std);
+        let pressure_meas = self.pressure + noisy(n.pressure_std);
+        let r = self.pam.params().pulley_radius;
+        Ok(Measurement {
+            time: self.time,
+            theta: theta_meas,
+            theta_dot: theta_dot_meas,
+            pressure: pressure_meas,
+            pressure_command: self.command.pressure,
+            force: force_meas,
+            pam_torque: self.limits.saturate(r * force_meas, self.theta).value,
+            motor_torque: self.command.motor_torque,
+            contraction: self.pam.contraction(self.theta),
+        })
+    }
+
+    fn write(&mut self, command: &Command) -> Result<(), PlantError> {
+        if !command.pressure.is_finite() {
+            return Err(PlantError::NonFiniteCommand {
+                field: "pressure",
+                value: command.pressure,
+            });
+        }
+        if !command.motor_torque.is_finite() {
+            return Err(PlantError::NonFiniteCommand {
+                field: "motor_torque",
+                value: command.motor_torque,
+            });
+        }
+        let p = &self.model.pam;
+        self.command = Command {
+            pressure: command.pressure.clamp(p.regulator_min, p.regulator_max),
+            motor_torque: command
+                .motor_torque
+                .clamp(-self.config.motor_limit, self.config.motor_limit),
+        };
+        Ok(())
+    }
+
+    fn advance(&mut self, dt: f64) -> Result<(), PlantError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(PlantError::BadTimeStep(dt));
+        }
+        let n = self.config.substeps.max(1);
+        let h = dt / n as f64;
+        let mut s = [self.theta, self.theta_dot, self.pressure];
+        for _ in 0..n {
+            s = self.rk4(s, h);
+        }
+        if let Some(t) = self.locked {
+            s[0] = t;
+            s[1] = 0.0;
+        }
+        [self.theta, self.theta_dot, self.pressure] = s;
+        self.time += dt;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn elastic_model() -> ModelParams {
+        let mut m = ModelParams::default();
+        m.pam.tendon_stiffness = Some(4.0e5);
+        m.pam.laxity = -0.002;
+        m
+    }
+
+    /// The inverse map's pressure for a PAM torque reproduces that torque within 1% once the
+    /// pressure has settled, over the whole valid range.
+    #[test]
+    fn inverse_pressure_reproduces_torque_after_settling() {
+        for model in [ModelParams::default(), elastic_model()] {
+            let pam = PamMap::new(&model.pam);
+            let limits = TorqueLimits::new(&model.limits);
+            let mut checked = 0;
+            for i in 0..12 {
+                let theta = 1.5 * i as f64 / 11.0;
+                let top = limits
+                    .tau_max(theta)
+                    .min(pam.torque_at(model.pam.regulator_max, theta).value);
+                for j in 1..=10 {
+                    let tau = top * j as f64 / 10.0;
+                    let p = pam.pressure_for_torque(tau, theta);
+                    if p.flags.any() {
+                        continue; // outside the valid range (e.g. below the zero-force pressure)
+                    }
+                    let mut plant = SimPlant::new(&model, &SimConfig::default());
+                    plant.lock_joint(Some(theta));
+                    plant
+                        .write(&Command {
+                            pressure: p.value,
+                            motor_torque: 0.0,
+                        })
+                        .unwrap();
+                    for _ in 0..1250 {
+                        plant.advance(model.dt).unwrap(); // 5 s = 12.5 time constants
+                    }
+                    let m = plant.read().unwrap();
+                    assert!(
+                        (m.pam_torque - tau).abs() <= 0.01 * tau,
+                        "theta {theta} tau {tau}: got {}",
+                        m.pam_torque
+                    );
+                    checked += 1;
+                }
+            }
+            assert!(
+                checked > 100,
+                "only {checked} points inside the valid range"
+            );
+        }
+    }
+
+    #[test]
+    fn rk4_substeps_converge() {
+        let model = ModelParams::default();
+        let run = |substeps| {
+            let cfg = SimConfig {
+                substeps,
+                initial_angle: 1.2,
+                ..Default::default()
+            };
+            let mut p = SimPlant::new(&model, &cfg);
+            p.write(&Command {
+                pressure: 0.0,
+                motor_torque: 1.0,
+            })
+            .unwrap();
+            for _ in 0..500 {
+                p.advance(model.dt).unwrap();
+            }
+            p.true_state()
+        };
+        let (a, b) = (run(4), run(64));
+        assert!(
+            (a.0 - b.0).abs() < 1e-5 && (a.1 - b.1).abs() < 1e-4,
+            "{a:?} {b:?}"
+        );
+    }
+
+    #[test]
+    fn free_fall_conserves_energy_without_friction() {
+        let mut model = ModelParams::default();
+        model.arm.friction = 0.0;
+        let cfg = SimConfig {
+            initial_angle: std::f64::consts::FRAC_PI_2,
+            ..Default::default()
+        };
+        let mut p = SimPlant::new(&model, &cfg);
+        let energy = |p: &SimPlant| {
+            let (t, w, _) = p.true_state();
+            0.5 * model.arm.inertia * w * w - model.mgl() * t.cos()
+        };
+        let e0 = energy(&p);
+        for _ in 0..2500 {
+            p.advance(model.dt).unwrap();
+        }
+        assert!(
+            (energy(&p) - e0).abs() < 1e-6 * model.mgl(),
+            "{} {}",
+            energy(&p),
+            e0
+        );
+    }
+
+    #[test]
+    fn bad_commands_are_rejected_and_limits_applied() {
+        let model = ModelParams::default();
+        let mut p = SimPlant::new(
+            &model,
+            &SimConfig {
+                motor_limit: 10.0,
+                ..Default::default()
+            },
+        );
+        assert!(p
+            .write(&Command {
+                pressure: f64::NAN,
+                motor_torque: 0.0
+            })
+            .is_err());
+        assert!(p.advance(-1.0).is_err());
+        p.write(&Command {
+            pressure: 5.0,
+            motor_torque: 50.0,
+        })
+        .unwrap();
+        let m = p.read().unwrap();
+        assert_eq!((m.pressure_command, m.motor_torque), (0.6, 10.0));
+    }
+
+    #[test]
+    fn noise_is_seeded() {
+        let model = ModelParams::default();
+        let cfg = SimConfig {
+            noise: NoiseConfig {
+                angle_std: 0.01,
+                seed: 3,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let (mut a, mut b) = (SimPlant::new(&model, &cfg), SimPlant::new(&model, &cfg));
+        let (ma, mb) = (a.read().unwrap(), b.read().unwrap());
+        assert_eq!(ma.theta, mb.theta);
+        assert!(ma.theta != 0.0);
+    }
+}

@@ -1,0 +1,157 @@
+//! The paper's tasks as iLQG problems: the PE hybrid dynamics (eq. 12) with the swing or
+//! swing-up cost, the valve-step bounds of MODEL.md §4 and the motor limit.
+
+use crate::cost::{TrackingCost, Weights};
+use crate::ilqg::{Bounds, Problem, StepDerivs};
+use crate::model::{Control, HybridDynamics, ModelParams, State};
+use nalgebra::{Matrix2x3, Matrix3, Vector2, Vector3};
+
+/// Which of the paper's tasks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TaskKind {
+    /// Track `offset + amplitude sin(2 pi frequency t)` (Fig. 3).
+    Swing {
+        frequency: f64,
+        amplitude: f64,
+        offset: f64,
+    },
+    /// Reach `target_angle` at rest at the end (Fig. 6).
+    SwingUp {
+        target_angle: f64,
+        target_velocity: f64,
+    },
+}
+
+/// A fully specified task: what to do, for how long, with which weights and motor limit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TaskSpec {
+    pub kind: TaskKind,
+    /// Duration [s]; N = round(duration / dt).
+    pub duration: f64,
+    pub weights: Weights,
+    /// |tau_m| <= motor_limit [N m].
+    pub motor_limit: f64,
+    /// Initial state; `None` = the task's default (MODEL.md §7).
+    pub initial_state: Option<State>,
+}
+
+/// The PE hybrid arm with a task's cost.
+#[derive(Debug, Clone)]
+pub struct HybridProblem {
+    dynamics: HybridDynamics,
+    cost: TrackingCost,
+    x0: State,
+    motor_limit: f64,
+}
+
+impl HybridProblem {
+    /// Builds the problem; `model` and `spec` are assumed validated.
+    pub fn new(model: &ModelParams, spec: &TaskSpec) -> Self {
+        let dynamics = HybridDynamics::new(model);
+        let n = ((spec.duration / model.dt).round() as usize).max(1);
+        let (cost, default_x0) = match spec.kind {
+            TaskKind::Swing {
+                frequency,
+                amplitude,
+                offset,
+            } => (
+                TrackingCost::swing(&spec.weights, model.dt, n, offset, amplitude, frequency),
+                // At rest on the reference, the PAM holding gravity.
+                State::new(offset, 0.0, model.mgl() * offset.sin()),
+            ),
+            TaskKind::SwingUp {
+                target_angle,
+                target_velocity,
+            } => (
+                TrackingCost::swing_up(&spec.weights, model.dt, n, target_angle, target_velocity),
+                State::zeros(),
+            ),
+        };
+        Self {
+            dynamics,
+            cost,
+            x0: spec.initial_state.unwrap_or(default_x0),
+            motor_limit: spec.motor_limit,
+        }
+    }
+
+    /// The dynamics.
+    pub fn dynamics(&self) -> &HybridDynamics {
+        &self.dynamics
+    }
+
+    /// The cost.
+    pub fn cost(&self) -> &TrackingCost {
+        &self.cost
+    }
+
+    /// The motor limit [N m].
+    pub fn motor_limit(&self) -> f64 {
+        self.motor_limit
+    }
+
+    /// The initial controls the planner starts from: hold the valve, motor off.
+    pub fn initial_controls(&self) -> Vec<Control> {
+        vec![Control::zeros(); self.cost.horizon()]
+    }
+}
+
+impl Problem<3, 2> for HybridProblem {
+    fn horizon(&self) -> usize {
+        self.cost.horizon()
+    }
+
+    fn initial_state(&self) -> State {
+        self.x0
+    }
+
+    #[inline]
+    fn step(&self, _k: usize, x: &State, u: &Control) -> State {
+        self.dynamics.step(x, u)
+    }
+
+    #[inline]
+    fn running_cost(&self, k: usize, x: &State, u: &Control) -> f64 {
+        self.cost.running(k, x, u)
+    }
+
+    #[inline]
+    fn terminal_cost(&self, x: &State) -> f64 {
+        self.cost.terminal(x)
+    }
+
+    #[inline]
+    fn derivatives(&self, k: usize, x: &State, u: &Control) -> StepDerivs<3, 2> {
+        let (fx, fu) = self.dynamics.jacobians(x, u);
+        let c = self.cost.running_derivs(k, x, u);
+        StepDerivs {
+            fx,
+            fu,
+            lx: c.lx,
+            lu: c.lu,
+            lxx: c.lxx,
+            luu: c.luu,
+            lux: c.lux,
+        }
+    }
+
+    #[inline]
+    fn terminal_derivatives(&self, x: &State) -> (Vector3<f64>, Matrix3<f64>) {
+        self.cost.terminal_derivs(x)
+    }
+
+    #[inline]
+    fn bounds(&self, _k: usize, x: &State) -> Bounds<3, 2> {
+        let v = self.dynamics.valve_step_bounds(x);
+        let mut d_lower = Matrix2x3::zeros();
+        let mut d_upper = Matrix2x3::zeros();
+        d_lower.set_row(0, &v.d_lower);
+        d_upper.set_row(0, &v.d_upper);
+        Bounds {
+            lower: Vector2::new(v.lower, -self.motor_limit),
+            upper: Vector2::new(v.upper, self.motor_limit),
+            d_lower,
+            d_upper,
+        }
+    }
+}
