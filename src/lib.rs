@@ -14,6 +14,7 @@ pub mod cost;
 pub mod ilqg;
 pub mod lqr;
 pub mod model;
+pub mod plan;
 pub mod plant;
 pub mod preset;
 pub mod task;

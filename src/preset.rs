@@ -114,12 +114,10 @@ impl Preset {
             BUILTIN
                 .iter()
                 .find(|(n, _)| *n == name)
-                .ok_or_else(|| ParamError::Inconsistent {
-                    key: "preset".into(),
-                    reason: format!(
-                        "unknown preset `{name}`; known: {}",
-                        Self::builtin_names().join(", ")
-                    ),
+                .ok_or_else(|| ParamError::Unknown {
+                    what: "preset",
+                    name: name.to_string(),
+                    known: Self::builtin_names().join(", "),
                 })?;
         Self::from_yaml(text)
     }

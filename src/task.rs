@@ -35,6 +35,36 @@ pub struct TaskSpec {
     pub initial_state: Option<State>,
 }
 
+/// Which actuators a plan may use (to check the paper's claim that neither alone suffices).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Actuators {
+    /// PAM and motor (the PE hybrid).
+    #[default]
+    Both,
+    /// The PAM alone: the motor limit is 0.
+    PamOnly,
+    /// The motor alone: the PAM torque limit is 0 everywhere.
+    MotorOnly,
+}
+
+impl Actuators {
+    /// Restricts `model` and `spec` to these actuators.
+    pub fn restrict(&self, model: &mut ModelParams, spec: &mut TaskSpec) {
+        match self {
+            Actuators::Both => {}
+            Actuators::PamOnly => spec.motor_limit = 0.0,
+            Actuators::MotorOnly => {
+                model.limits.tau_p_max = 0.0;
+                model.limits.tau_p_base = 0.0;
+                if let Some(x0) = spec.initial_state.as_mut() {
+                    x0[2] = 0.0;
+                }
+            }
+        }
+    }
+}
+
 /// The PE hybrid arm with a task's cost.
 #[derive(Debug, Clone)]
 pub struct HybridProblem {

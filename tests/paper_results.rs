@@ -1,10 +1,8 @@
 //! The paper's trends (MODEL.md section 11) reproduced by the planner with the shipped presets.
 
-use pe_hybrid::ilqg::Problem;
-use pe_hybrid::ilqg::Solver;
 use pe_hybrid::model::ModelParams;
+use pe_hybrid::plan::plan;
 use pe_hybrid::preset::{Overrides, Preset};
-use pe_hybrid::task::HybridProblem;
 
 struct Outcome {
     rms: f64,
@@ -13,7 +11,6 @@ struct Outcome {
 }
 
 fn run(preset: &str, frequency: Option<f64>) -> Outcome {
-    let model = ModelParams::default();
     let p = Preset::builtin(preset).unwrap();
     let spec = p
         .to_spec(&Overrides {
@@ -21,29 +18,19 @@ fn run(preset: &str, frequency: Option<f64>) -> Outcome {
             ..Default::default()
         })
         .unwrap();
-    let problem = HybridProblem::new(&model, &spec);
-    let mut s = Solver::new(p.solver, &problem, &problem.initial_controls()).unwrap();
-    let sol = s.solve(&problem, |_| {});
-    assert!(
-        sol.stop.converged(),
-        "{preset} {frequency:?}: {:?}",
-        sol.stop
-    );
-    let n = problem.horizon();
-    let (mut e2, mut pam, mut motor) = (0.0, 0.0, 0.0);
-    for k in 0..n {
-        let (r, _) = problem.cost().reference(k);
-        e2 += (sol.states[k][0] - r).powi(2);
-        pam += problem
-            .dynamics()
-            .delivered_pam_torque(&sol.states[k], &sol.controls[k]);
-        motor += sol.controls[k][1].abs();
-    }
-    let x = sol.states[n];
+    let plan = plan(&ModelParams::default(), &spec, &p.solver, |_| {}).unwrap();
+    let m = plan.metrics;
+    assert!(m.stop.converged(), "{preset} {frequency:?}: {:?}", m.stop);
+    // The metrics are recomputed here from the trajectory, independently of `plan`'s.
+    let n = plan.solution.controls.len();
+    let e2: f64 = (0..n)
+        .map(|k| (plan.solution.states[k][0] - plan.reference[k].0).powi(2))
+        .sum();
+    assert!(((e2 / n as f64).sqrt() - m.rms_error).abs() < 1e-12);
     Outcome {
-        rms: (e2 / n as f64).sqrt(),
-        pam_share: pam / (pam + motor),
-        final_state: [x[0], x[1], x[2]],
+        rms: m.rms_error,
+        pam_share: m.pam_share,
+        final_state: m.final_state,
     }
 }
 

@@ -4,6 +4,7 @@
 use super::boxqp;
 use super::problem::Problem;
 use super::settings::{BoundFeedback, Regularization, Settings};
+use super::small::{mul, tr_mul};
 use nalgebra::{SMatrix, SVector};
 
 /// The backward pass failed at step `step`: the regularized Quu is not positive definite.
@@ -51,18 +52,18 @@ where
 
     for k in (0..n).rev() {
         let d = problem.derivatives(k, &x[k], &u[k]);
-        let vxx_fx = vxx * d.fx;
-        let vxx_fu = vxx * d.fu;
-        let qx = d.lx + d.fx.tr_mul(&vx);
-        let qu = d.lu + d.fu.tr_mul(&vx);
-        let qxx = d.lxx + d.fx.tr_mul(&vxx_fx);
-        let quu = d.luu + d.fu.tr_mul(&vxx_fu);
-        let qux = d.lux + d.fu.tr_mul(&vxx_fx);
+        let vxx_fx = mul(&vxx, &d.fx);
+        let vxx_fu = mul(&vxx, &d.fu);
+        let qx = d.lx + tr_mul(&d.fx, &vx);
+        let qu = d.lu + tr_mul(&d.fu, &vx);
+        let qxx = d.lxx + tr_mul(&d.fx, &vxx_fx);
+        let quu = d.luu + tr_mul(&d.fu, &vxx_fu);
+        let qux = d.lux + tr_mul(&d.fu, &vxx_fx);
         let (quu_reg, qux_reg) = match settings.regularization {
             Regularization::Control => (quu + eye_u * lambda, qux),
             Regularization::State => (
-                quu + d.fu.tr_mul(&d.fu) * lambda,
-                qux + d.fu.tr_mul(&d.fx) * lambda,
+                quu + tr_mul(&d.fu, &d.fu) * lambda,
+                qux + tr_mul(&d.fu, &d.fx) * lambda,
             ),
         };
 
@@ -96,13 +97,13 @@ where
                 }
             }
         }
-        let mut rhs = qux_reg + quu_reg * clamped_rows;
+        let mut rhs = qux_reg + mul(&quu_reg, &clamped_rows);
         for i in 0..NU {
             if qp.clamped[i].is_some() {
                 rhs.set_row(i, &nalgebra::RowSVector::<f64, NX>::zeros());
             }
         }
-        let mut gain = -(qp.free_inverse * rhs);
+        let mut gain = -mul(&qp.free_inverse, &rhs);
         for i in 0..NU {
             if qp.clamped[i].is_some() {
                 gain.set_row(i, &clamped_rows.row(i));
@@ -119,9 +120,9 @@ where
 
         // Vx  = Qx  + K' Quu k + K' Qu + Qux' k
         // Vxx = Qxx + K' Quu K + K' Qux + Qux' K   (symmetric by construction)
-        vx = qx + gain.tr_mul(&(quu * kk + qu)) + qux.tr_mul(&kk);
-        let cross = gain.tr_mul(&qux);
-        vxx = qxx + gain.tr_mul(&(quu * gain)) + cross + cross.transpose();
+        vx = qx + tr_mul(&gain, &(mul(&quu, &kk) + qu)) + tr_mul(&qux, &kk);
+        let cross = tr_mul(&gain, &qux);
+        vxx = qxx + tr_mul(&gain, &mul(&quu, &gain)) + cross + cross.transpose();
         vxx = (vxx + vxx.transpose()) * 0.5;
 
         kff[k] = kk;

@@ -38,10 +38,11 @@ pub fn free_inverse<const N: usize>(
                 if !(a > 0.0 && det > 0.0 && det.is_finite()) {
                     return Err(NotPositiveDefinite);
                 }
-                inv[(0, 0)] = d / det;
-                inv[(0, 1)] = -b / det;
-                inv[(1, 0)] = -b / det;
-                inv[(1, 1)] = a / det;
+                let r = 1.0 / det;
+                inv[(0, 0)] = d * r;
+                inv[(0, 1)] = -b * r;
+                inv[(1, 0)] = -b * r;
+                inv[(1, 1)] = a * r;
             }
             (_, f0, f1) => {
                 for (i, is_free) in [f0, f1].into_iter().enumerate().take(N) {

@@ -15,6 +15,7 @@ pub mod policy;
 pub mod problem;
 pub mod rollout;
 pub mod settings;
+mod small;
 pub mod solver;
 
 pub use policy::Policy;

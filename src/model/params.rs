@@ -19,6 +19,13 @@ pub enum ParamError {
     /// Two values that must be ordered are not.
     #[error("parameters `{key}` are inconsistent: {reason}")]
     Inconsistent { key: String, reason: String },
+    /// A name that is not one of the known ones.
+    #[error("unknown {what} `{name}`; known: {known}")]
+    Unknown {
+        what: &'static str,
+        name: String,
+        known: String,
+    },
     /// The YAML text could not be parsed into the typed structure.
     #[error("cannot parse {what}: {message}")]
     Parse { what: String, message: String },

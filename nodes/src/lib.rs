@@ -1,0 +1,5 @@
+//! pe_hybrid's command-line tools and ROS 2 nodes: thin adapters around the `pe_hybrid` core.
+//!
+//! - [`report`]: what a plan writes for a person: CSV, JSON summary, plots.
+
+pub mod report;

@@ -1,0 +1,117 @@
+//! One call from a task to a plan: build the problem, solve it, and measure the result the
+//! way MODEL.md section 7 defines (RMS tracking error, PAM share of |torque|).
+//! Both `pe_plan` and the planner node use this.
+
+use crate::ilqg::{IterationInfo, Settings, Solution, SolveError, Solver, StopReason};
+use crate::model::{ModelParams, State};
+use crate::task::{HybridProblem, TaskKind, TaskSpec};
+
+/// Figures of merit of a plan.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct PlanMetrics {
+    /// Total cost J.
+    pub cost: f64,
+    /// iLQG iterations.
+    pub iterations: usize,
+    /// Solver wall time [ms].
+    pub solve_ms: f64,
+    /// Why the solver stopped.
+    pub stop: StopReason,
+    /// RMS of `theta_k - theta_ref(t_k)` over k < N [rad] (for the swing-up: to the target).
+    pub rms_error: f64,
+    /// `sum d_k / (sum d_k + sum |tau_m,k|)`, d_k the delivered PAM torque.
+    pub pam_share: f64,
+    /// x_N = [theta, theta_dot, tau_p].
+    pub final_state: [f64; 3],
+    /// `theta_N - theta_ref(t_N)` [rad].
+    pub final_angle_error: f64,
+    /// `theta_dot_N - theta_dot_ref(t_N)` [rad/s].
+    pub final_velocity_error: f64,
+    /// max_k |tau_m,k| [N m].
+    pub peak_motor_torque: f64,
+    /// max_k d_k [N m].
+    pub peak_pam_torque: f64,
+}
+
+/// A solved task with everything a report or a controller needs.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    pub spec: TaskSpec,
+    pub dt: f64,
+    pub solution: Solution<3, 2>,
+    /// Delivered PAM torque d_k, k < N.
+    pub delivered_pam: Vec<f64>,
+    /// `(theta_ref, theta_dot_ref)` at k = 0..=N.
+    pub reference: Vec<(f64, f64)>,
+    pub metrics: PlanMetrics,
+}
+
+/// Solves `spec` on `model` (both assumed validated), reporting each iteration to `progress`.
+pub fn plan(
+    model: &ModelParams,
+    spec: &TaskSpec,
+    settings: &Settings,
+    progress: impl FnMut(&IterationInfo),
+) -> Result<Plan, SolveError> {
+    let problem = HybridProblem::new(model, spec);
+    let mut solver = Solver::new(*settings, &problem, &problem.initial_controls())?;
+    let solution = solver.solve(&problem, progress);
+    Ok(measure(&problem, spec, model.dt, solution))
+}
+
+fn measure(problem: &HybridProblem, spec: &TaskSpec, dt: f64, solution: Solution<3, 2>) -> Plan {
+    let n = solution.controls.len();
+    let reference: Vec<(f64, f64)> = (0..=n).map(|k| problem.cost().reference(k)).collect();
+    let delivered_pam: Vec<f64> = (0..n)
+        .map(|k| {
+            problem
+                .dynamics()
+                .delivered_pam_torque(&solution.states[k], &solution.controls[k])
+        })
+        .collect();
+    let e2: f64 = (0..n)
+        .map(|k| (solution.states[k][0] - reference[k].0).powi(2))
+        .sum();
+    let pam: f64 = delivered_pam.iter().sum();
+    let motor: f64 = solution.controls.iter().map(|u| u[1].abs()).sum();
+    let x_n: State = solution.states[n];
+    let metrics = PlanMetrics {
+        cost: solution.cost,
+        iterations: solution.iterations,
+        solve_ms: solution.solve_time.as_secs_f64() * 1e3,
+        stop: solution.stop,
+        rms_error: (e2 / n as f64).sqrt(),
+        pam_share: if pam + motor > 0.0 {
+            pam / (pam + motor)
+        } else {
+            0.0
+        },
+        final_state: [x_n[0], x_n[1], x_n[2]],
+        final_angle_error: x_n[0] - reference[n].0,
+        final_velocity_error: x_n[1] - reference[n].1,
+        peak_motor_torque: solution
+            .controls
+            .iter()
+            .map(|u| u[1].abs())
+            .fold(0.0, f64::max),
+        peak_pam_torque: delivered_pam.iter().copied().fold(0.0, f64::max),
+    };
+    Plan {
+        spec: *spec,
+        dt,
+        solution,
+        delivered_pam,
+        reference,
+        metrics,
+    }
+}
+
+impl Plan {
+    /// The task's name: `swing` or `swing_up`.
+    pub fn task_name(&self) -> &'static str {
+        match self.spec.kind {
+            TaskKind::Swing { .. } => "swing",
+            TaskKind::SwingUp { .. } => "swing_up",
+        }
+    }
+}
