@@ -10,6 +10,7 @@
 //!
 //! Units are SI everywhere (angles in radians, pressures in MPa, torques in N m).
 
+pub mod control;
 pub mod cost;
 pub mod ilqg;
 pub mod lqr;

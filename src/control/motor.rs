@@ -1,0 +1,159 @@
+//! The motor stabilizer (Sec. IV, Fig. 4): the planned motor torque plus state feedback by
+//! the iLQG gains along the plan; near the upright an LQR about theta = pi takes over the
+//! feedback ("tau_m + tau_lqr") and, once a plan has ended there, holds the arm up.
+
+use super::plan_following::PlanStep;
+use crate::lqr::{wrap_angle, LqrError, UprightLqr, UprightWeights};
+use crate::model::{ModelParams, State};
+use serde::{Deserialize, Serialize};
+
+/// Stabilizer settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MotorSettings {
+    /// |tau_m| <= motor_limit [N m]. Default 300.
+    pub motor_limit: f64,
+    /// Whether the upright LQR may take over. Default true.
+    pub lqr_enabled: bool,
+    /// The LQR takes over within this angle of the upright [rad]. Default 0.3.
+    pub lqr_capture_angle: f64,
+    pub lqr: UprightWeights,
+}
+
+impl Default for MotorSettings {
+    fn default() -> Self {
+        Self {
+            motor_limit: 300.0,
+            lqr_enabled: true,
+            lqr_capture_angle: 0.3,
+            lqr: UprightWeights::default(),
+        }
+    }
+}
+
+/// What produced a command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MotorMode {
+    /// No plan: zero torque.
+    Safe,
+    /// Planned torque + iLQG feedback.
+    Plan,
+    /// (Planned torque +) LQR about the upright.
+    Lqr,
+}
+
+/// One command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotorOutput {
+    pub torque: f64,
+    pub feedforward: f64,
+    pub feedback: f64,
+    pub mode: MotorMode,
+    pub saturated: bool,
+}
+
+/// The stabilizer's state: whether it is holding the arm up after a plan.
+#[derive(Debug, Clone)]
+pub struct MotorController {
+    settings: MotorSettings,
+    lqr: UprightLqr,
+    holding: bool,
+}
+
+impl MotorController {
+    pub fn new(model: &ModelParams, settings: MotorSettings) -> Result<Self, LqrError> {
+        Ok(Self {
+            settings,
+            lqr: UprightLqr::new(model, &settings.lqr)?,
+            holding: false,
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &MotorSettings {
+        &self.settings
+    }
+
+    /// Whether `x` is inside the LQR's capture region.
+    pub fn near_upright(&self, theta: f64) -> bool {
+        self.settings.lqr_enabled
+            && wrap_angle(theta - self.lqr.upright_angle).abs() < self.settings.lqr_capture_angle
+    }
+
+    fn output(&self, feedforward: f64, feedback: f64, mode: MotorMode) -> MotorOutput {
+        let raw = feedforward + feedback;
+        let lim = self.settings.motor_limit;
+        let torque = if raw.is_finite() { raw.clamp(-lim, lim) } else { 0.0 };
+        MotorOutput {
+            torque,
+            feedforward,
+            feedback,
+            mode,
+            saturated: torque != raw,
+        }
+    }
+
+    /// The safe command (zero torque); stops holding.
+    pub fn safe(&mut self) -> MotorOutput {
+        self.holding = false;
+        self.output(0.0, 0.0, MotorMode::Safe)
+    }
+
+    /// One control period at measured state `x` (theta, theta_dot, measured PAM torque), with
+    /// the plan's current step, or `None` when no plan step holds now.
+    pub fn next(&mut self, x: &State, step: Option<&PlanStep>) -> MotorOutput {
+        let near = self.near_upright(x[0]);
+        let lqr = || self.lqr.torque(x[0], x[1]);
+        match step {
+            Some(s) => {
+                let ff = s.control[1];
+                if near {
+                    self.holding = true;
+                    self.output(ff, lqr(), MotorMode::Lqr)
+                } else {
+                    self.holding = false;
+                    let fb = (s.gain.row(1) * (x - s.state))[0];
+                    self.output(ff, fb, MotorMode::Plan)
+                }
+            }
+            None if self.holding && near => self.output(0.0, lqr(), MotorMode::Lqr),
+            None => self.safe(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Control;
+    use nalgebra::Matrix2x3;
+
+    #[test]
+    fn modes_and_limits() {
+        let model = ModelParams::default();
+        let settings = MotorSettings { motor_limit: 10.0, ..Default::default() };
+        let mut c = MotorController::new(&model, settings).unwrap();
+        let step = PlanStep {
+            index: 0,
+            state: State::new(0.5, 0.0, 0.0),
+            control: Control::new(0.0, 2.0),
+            gain: Matrix2x3::new(0.0, 0.0, 0.0, -100.0, -10.0, 0.0),
+        };
+        let out = c.next(&State::new(0.51, 0.0, 0.0), Some(&step));
+        assert_eq!(out.mode, MotorMode::Plan);
+        assert!((out.torque - (2.0 - 1.0)).abs() < 1e-12);
+        let out = c.next(&State::new(1.5, 0.0, 0.0), Some(&step));
+        assert!(out.saturated && out.torque == -10.0);
+        // Near the top the LQR takes over, and keeps holding after the plan ends.
+        let out = c.next(&State::new(3.1, 0.0, 0.0), Some(&step));
+        assert_eq!(out.mode, MotorMode::Lqr);
+        let out = c.next(&State::new(3.1, 0.0, 0.0), None);
+        assert_eq!(out.mode, MotorMode::Lqr);
+        assert!(out.torque > 0.0, "pushes back toward pi: {}", out.torque);
+        // Leaving the capture region ends the hold.
+        assert_eq!(c.next(&State::new(2.0, 0.0, 0.0), None).mode, MotorMode::Safe);
+        assert_eq!(c.next(&State::new(3.1, 0.0, 0.0), None).mode, MotorMode::Safe);
+        let out = c.next(&State::new(f64::NAN, 0.0, 0.0), Some(&step));
+        assert_eq!(out.torque, 0.0);
+    }
+}

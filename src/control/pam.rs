@@ -1,0 +1,172 @@
+//! The PAM pressure converter (Sec. IV, Fig. 4): the pressure that eq. (6) gives for the
+//! PAM torque target at the measured angle, plus a PI loop on (planned - measured PAM
+//! torque), clamped to the regulator range, with anti-windup.
+//!
+//! The feed-forward uses the valve's *target* `tau_p + u1`: the regulator's pressure lag
+//! (time constant C) then moves the torque toward it just as the planner's valve lag does.
+//! The PI loop compares the planned torque state `tau_p` with the load cell's.
+
+use crate::model::pam::ClampFlags;
+use crate::model::{ModelParams, PamMap};
+use serde::{Deserialize, Serialize};
+
+/// PI gains of the torque loop.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PamPiGains {
+    /// Proportional gain [MPa per N m]. Default 0.001.
+    pub kp: f64,
+    /// Integral gain [MPa per N m s]. Default 0.004.
+    pub ki: f64,
+    /// Largest magnitude of the integral term [MPa]. Default 0.05.
+    pub integral_limit: f64,
+}
+
+impl Default for PamPiGains {
+    fn default() -> Self {
+        Self {
+            kp: 0.001,
+            ki: 0.004,
+            integral_limit: 0.05,
+        }
+    }
+}
+
+/// One command of the converter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PressureOutput {
+    /// The pressure command, inside the regulator range [MPa].
+    pub pressure: f64,
+    /// The eq. (6) part [MPa].
+    pub feedforward: f64,
+    /// The PI part [MPa].
+    pub correction: f64,
+    /// The sum was clamped to the regulator range.
+    pub saturated: bool,
+    /// What the force map clamped while computing the feed-forward.
+    pub map_flags: ClampFlags,
+}
+
+/// The converter's state: the PI integral.
+#[derive(Debug, Clone)]
+pub struct PamController {
+    map: PamMap,
+    regulator: (f64, f64),
+    gains: PamPiGains,
+    integral: f64,
+}
+
+impl PamController {
+    pub fn new(model: &ModelParams, gains: PamPiGains) -> Self {
+        Self {
+            map: PamMap::new(&model.pam),
+            regulator: (model.pam.regulator_min, model.pam.regulator_max),
+            gains,
+            integral: 0.0,
+        }
+    }
+
+    /// Forgets the integral (a new plan, or after a safe period).
+    pub fn reset(&mut self) {
+        self.integral = 0.0;
+    }
+
+    /// The safe command: vented.
+    pub fn safe(&mut self) -> PressureOutput {
+        self.reset();
+        PressureOutput {
+            pressure: self.regulator.0,
+            feedforward: 0.0,
+            correction: 0.0,
+            saturated: false,
+            map_flags: ClampFlags::default(),
+        }
+    }
+
+    /// One control period of `dt` seconds.
+    pub fn next(
+        &mut self,
+        target_torque: f64,
+        planned_torque: f64,
+        measured_angle: f64,
+        measured_torque: f64,
+        dt: f64,
+    ) -> PressureOutput {
+        let ff = self.map.pressure_for_torque(target_torque, measured_angle);
+        let error = planned_torque - measured_torque;
+        let (lo, hi) = self.regulator;
+        let candidate = (self.integral + self.gains.ki * error * dt)
+            .clamp(-self.gains.integral_limit, self.gains.integral_limit);
+        let unclamped = ff.value + self.gains.kp * error + candidate;
+        // Anti-windup: do not integrate further into a saturated output.
+        let winding_up = (unclamped > hi && error > 0.0) || (unclamped < lo && error < 0.0);
+        if !winding_up && error.is_finite() {
+            self.integral = candidate;
+        }
+        let correction = self.gains.kp * error + self.integral;
+        let raw = ff.value + correction;
+        let pressure = if raw.is_finite() { raw.clamp(lo, hi) } else { lo };
+        PressureOutput {
+            pressure,
+            feedforward: ff.value,
+            correction,
+            saturated: pressure != raw,
+            map_flags: ff.flags,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plant::{Command, Plant, SimConfig, SimPlant};
+
+    #[test]
+    fn feedforward_alone_reaches_the_target_and_pi_removes_model_error() {
+        let model = ModelParams::default();
+        // The plant's PAM is 10% weaker than the converter's model believes.
+        let mut weak = model;
+        weak.pam.fit_lower.a *= 0.9;
+        weak.pam.fit_lower.b *= 0.9;
+        weak.pam.fit_lower.c *= 0.9;
+        weak.pam.fit_upper.a *= 0.9;
+        weak.pam.fit_upper.b *= 0.9;
+        weak.pam.fit_upper.c *= 0.9;
+        let run = |gains: PamPiGains| {
+            let mut plant = SimPlant::new(&weak, &SimConfig::default());
+            plant.lock_joint(Some(0.6));
+            let mut c = PamController::new(&model, gains);
+            let mut m = plant.read().unwrap();
+            for _ in 0..2500 {
+                let out = c.next(30.0, 30.0, m.theta, m.pam_torque, model.dt);
+                assert!(out.pressure >= 0.0 && out.pressure <= 0.6);
+                plant.write(&Command { pressure: out.pressure, motor_torque: 0.0 }).unwrap();
+                plant.advance(model.dt).unwrap();
+                m = plant.read().unwrap();
+            }
+            m.pam_torque
+        };
+        let ff_only = run(PamPiGains { kp: 0.0, ki: 0.0, integral_limit: 0.0 });
+        let with_pi = run(PamPiGains::default());
+        assert!((ff_only - 30.0).abs() > 1.0, "the model error should show without PI: {ff_only}");
+        assert!((with_pi - 30.0).abs() < 0.05, "PI should remove it: {with_pi}");
+    }
+
+    #[test]
+    fn anti_windup_stops_integrating_at_the_limit() {
+        let model = ModelParams::default();
+        let mut c = PamController::new(&model, PamPiGains { kp: 0.0, ki: 1.0, integral_limit: 10.0 });
+        // An unreachable torque: saturated high for a long time.
+        for _ in 0..1000 {
+            let out = c.next(500.0, 500.0, 0.3, 0.0, 0.004);
+            assert_eq!(out.pressure, 0.6);
+        }
+        // As soon as the error reverses, the command leaves saturation at once.
+        let out = c.next(20.0, 20.0, 0.3, 40.0, 0.004);
+        assert!(out.pressure < 0.6, "wound up: {}", out.pressure);
+        let safe = c.safe();
+        assert_eq!(safe.pressure, 0.0);
+        let out = c.next(f64::NAN, 1.0, 0.3, 0.0, 0.004);
+        assert!(out.pressure.is_finite());
+    }
+}
