@@ -1,5 +1,9 @@
 //! pe_hybrid's command-line tools and ROS 2 nodes: thin adapters around the `pe_hybrid` core.
 //!
 //! - [`report`]: what a plan writes for a person: CSV, JSON summary, plots.
+//! - [`ros`]: the ROS plumbing every node shares.
 
+pub mod convert;
+pub mod nodes;
 pub mod report;
+pub mod ros;

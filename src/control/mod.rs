@@ -6,10 +6,11 @@
 //! - [`motor`]: the motor stabilizer, planned torque plus iLQG feedback, and an LQR about the
 //!   upright that takes over near the top.
 
+pub mod closed_loop;
 pub mod motor;
 pub mod pam;
 pub mod plan_following;
 
 pub use motor::{MotorController, MotorMode, MotorOutput, MotorSettings};
-pub use pam::{PamController, PamPiGains, PressureOutput};
+pub use pam::{PamController, PamDemand, PamPiGains, PressureOutput};
 pub use plan_following::{PlanStep, PlannedTrajectory};

@@ -135,6 +135,7 @@ mod tests {
         let mut c = MotorController::new(&model, settings).unwrap();
         let step = PlanStep {
             index: 0,
+            dt: 0.004,
             state: State::new(0.5, 0.0, 0.0),
             control: Control::new(0.0, 2.0),
             gain: Matrix2x3::new(0.0, 0.0, 0.0, -100.0, -10.0, 0.0),

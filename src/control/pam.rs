@@ -2,11 +2,14 @@
 //! PAM torque target at the measured angle, plus a PI loop on (planned - measured PAM
 //! torque), clamped to the regulator range, with anti-windup.
 //!
-//! The feed-forward uses the valve's *target* `tau_p + u1`: the regulator's pressure lag
-//! (time constant C) then moves the torque toward it just as the planner's valve lag does.
-//! The PI loop compares the planned torque state `tau_p` with the load cell's.
+//! The feed-forward inverts the regulator's pressure lag: with `P_k = P(tau_p[k], theta)` and
+//! `P_k+1 = P(tau_p[k+1], theta + dtheta)` (eq. 6 at the measured angle, and at the angle the
+//! plan moves to), it commands `P_k + (P_k+1 - P_k) / beta`, so the lagged pressure, and with
+//! it the torque, lands on the plan's next torque even while the contraction changes. At a
+//! fixed angle this is the pressure for the valve's target `tau_p + u1`. The PI loop compares
+//! the planned torque state `tau_p[k]` with the load cell's.
 
-use crate::model::pam::ClampFlags;
+use crate::model::pam::{ClampFlags, Clamped};
 use crate::model::{ModelParams, PamMap};
 use serde::{Deserialize, Serialize};
 
@@ -47,12 +50,24 @@ pub struct PressureOutput {
     pub map_flags: ClampFlags,
 }
 
+/// What the plan asks of the PAM at one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PamDemand {
+    /// The planned torque now, `tau_p[k]` [N m].
+    pub torque: f64,
+    /// The planned torque one step later, `tau_p[k+1]` [N m].
+    pub next_torque: f64,
+    /// The planned angle change over the step, `theta[k+1] - theta[k]` [rad].
+    pub angle_step: f64,
+}
+
 /// The converter's state: the PI integral.
 #[derive(Debug, Clone)]
 pub struct PamController {
     map: PamMap,
     regulator: (f64, f64),
     gains: PamPiGains,
+    time_constant: f64,
     integral: f64,
 }
 
@@ -62,6 +77,7 @@ impl PamController {
             map: PamMap::new(&model.pam),
             regulator: (model.pam.regulator_min, model.pam.regulator_max),
             gains,
+            time_constant: model.valve.time_constant,
             integral: 0.0,
         }
     }
@@ -86,14 +102,21 @@ impl PamController {
     /// One control period of `dt` seconds.
     pub fn next(
         &mut self,
-        target_torque: f64,
-        planned_torque: f64,
+        demand: &PamDemand,
         measured_angle: f64,
         measured_torque: f64,
         dt: f64,
     ) -> PressureOutput {
-        let ff = self.map.pressure_for_torque(target_torque, measured_angle);
-        let error = planned_torque - measured_torque;
+        let now = self.map.pressure_for_torque(demand.torque, measured_angle);
+        let next = self
+            .map
+            .pressure_for_torque(demand.next_torque, measured_angle + demand.angle_step);
+        let beta = 1.0 - (-dt / self.time_constant).exp();
+        let ff = Clamped {
+            value: now.value + (next.value - now.value) / beta,
+            flags: next.flags,
+        };
+        let error = demand.torque - measured_torque;
         let (lo, hi) = self.regulator;
         let candidate = (self.integral + self.gains.ki * error * dt)
             .clamp(-self.gains.integral_limit, self.gains.integral_limit);
@@ -138,7 +161,8 @@ mod tests {
             let mut c = PamController::new(&model, gains);
             let mut m = plant.read().unwrap();
             for _ in 0..2500 {
-                let out = c.next(30.0, 30.0, m.theta, m.pam_torque, model.dt);
+                let d = PamDemand { torque: 30.0, next_torque: 30.0, angle_step: 0.0 };
+                let out = c.next(&d, m.theta, m.pam_torque, model.dt);
                 assert!(out.pressure >= 0.0 && out.pressure <= 0.6);
                 plant.write(&Command { pressure: out.pressure, motor_torque: 0.0 }).unwrap();
                 plant.advance(model.dt).unwrap();
@@ -158,15 +182,15 @@ mod tests {
         let mut c = PamController::new(&model, PamPiGains { kp: 0.0, ki: 1.0, integral_limit: 10.0 });
         // An unreachable torque: saturated high for a long time.
         for _ in 0..1000 {
-            let out = c.next(500.0, 500.0, 0.3, 0.0, 0.004);
+            let out = c.next(&PamDemand { torque: 500.0, next_torque: 500.0, angle_step: 0.0 }, 0.3, 0.0, 0.004);
             assert_eq!(out.pressure, 0.6);
         }
         // As soon as the error reverses, the command leaves saturation at once.
-        let out = c.next(20.0, 20.0, 0.3, 40.0, 0.004);
+        let out = c.next(&PamDemand { torque: 20.0, next_torque: 20.0, angle_step: 0.0 }, 0.3, 40.0, 0.004);
         assert!(out.pressure < 0.6, "wound up: {}", out.pressure);
         let safe = c.safe();
         assert_eq!(safe.pressure, 0.0);
-        let out = c.next(f64::NAN, 1.0, 0.3, 0.0, 0.004);
+        let out = c.next(&PamDemand { torque: f64::NAN, next_torque: 1.0, angle_step: 0.0 }, 0.3, 0.0, 0.004);
         assert!(out.pressure.is_finite());
     }
 }

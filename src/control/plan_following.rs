@@ -18,10 +18,16 @@ pub struct PlannedTrajectory {
     pub gains: Vec<Matrix2x3<f64>>,
 }
 
+fn step_angle(step: &PlanStep) -> f64 {
+    step.dt * step.state[1]
+}
+
 /// Everything the controllers need of step k.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlanStep {
     pub index: usize,
+    /// The plan's sampling time [s].
+    pub dt: f64,
     pub state: State,
     pub control: Control,
     pub gain: Matrix2x3<f64>,
@@ -43,6 +49,16 @@ impl PlannedTrajectory {
         self.start + self.len() as f64 * self.dt
     }
 
+    /// What step k asks of the PAM: its torque now and one step later (by the valve lag
+    /// `beta` of the planner's model), and the planned angle change over the step.
+    pub fn pam_demand(step: &PlanStep, beta: f64) -> super::PamDemand {
+        super::PamDemand {
+            torque: step.state[2],
+            next_torque: step.state[2] + beta * step.control[0],
+            angle_step: step_angle(step),
+        }
+    }
+
     /// The step holding at time `t`: `None` before the start or after the end.
     pub fn step_at(&self, t: f64) -> Option<PlanStep> {
         let rel = t - self.start;
@@ -54,6 +70,7 @@ impl PlannedTrajectory {
         let index = k as usize;
         Some(PlanStep {
             index,
+            dt: self.dt,
             state: self.states[index],
             control: self.controls[index],
             gain: self.gains[index],

@@ -1,0 +1,88 @@
+//! Between the core's types and the messages.
+
+use crate::ros::time::{to_seconds, to_time};
+use nalgebra::Matrix2x3;
+use pe_hybrid::control::PlannedTrajectory;
+use pe_hybrid::plan::Plan;
+use pe_hybrid::{Control, State};
+use pe_hybrid_msgs::{HybridTrajectory, Header};
+
+/// A plan as the trajectory message; `start` = execution start on the plant clock (None:
+/// not to be executed, stamp zero).
+pub fn trajectory_msg(plan: &Plan, plan_id: u64, start: Option<f64>) -> HybridTrajectory {
+    let s = &plan.solution;
+    let n = s.controls.len();
+    let col = |f: &dyn Fn(usize) -> f64| (0..n).map(f).collect::<Vec<f64>>();
+    HybridTrajectory {
+        header: Header::at(to_time(start.unwrap_or(0.0))),
+        plan_id,
+        dt: plan.dt,
+        t: col(&|k| k as f64 * plan.dt),
+        theta: col(&|k| s.states[k][0]),
+        theta_dot: col(&|k| s.states[k][1]),
+        tau_pam: col(&|k| s.states[k][2]),
+        u_pam: col(&|k| s.controls[k][0]),
+        tau_motor: col(&|k| s.controls[k][1]),
+        theta_ref: col(&|k| plan.reference[k].0),
+        theta_dot_ref: col(&|k| plan.reference[k].1),
+        feedback_gains: s
+            .gains
+            .iter()
+            .flat_map(|g| {
+                let (a, b) = (g.row(0), g.row(1));
+                [a[0], a[1], a[2], b[0], b[1], b[2]]
+            })
+            .collect(),
+    }
+}
+
+/// The trajectory a controller follows, or why the message cannot be one. `None` for a
+/// plan that is not to be executed (stamp zero).
+pub fn planned_trajectory(msg: &HybridTrajectory) -> Result<Option<PlannedTrajectory>, String> {
+    msg.validate()?;
+    let start = to_seconds(&msg.header.stamp);
+    if start == 0.0 {
+        return Ok(None);
+    }
+    let n = msg.len();
+    let g = &msg.feedback_gains;
+    Ok(Some(PlannedTrajectory {
+        plan_id: msg.plan_id,
+        start,
+        dt: msg.dt,
+        states: (0..n)
+            .map(|k| State::new(msg.theta[k], msg.theta_dot[k], msg.tau_pam[k]))
+            .collect(),
+        controls: (0..n).map(|k| Control::new(msg.u_pam[k], msg.tau_motor[k])).collect(),
+        gains: (0..n)
+            .map(|k| Matrix2x3::from_row_slice(&g[6 * k..6 * k + 6]))
+            .collect(),
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pe_hybrid::model::ModelParams;
+    use pe_hybrid::plan::plan;
+    use pe_hybrid::preset::{Overrides, Preset};
+
+    #[test]
+    fn plan_survives_the_message() {
+        let p = Preset::builtin("paper-deg").unwrap();
+        let spec = p.to_spec(&Overrides { duration: Some(0.2), ..Default::default() }).unwrap();
+        let pl = plan(&ModelParams::default(), &spec, &p.solver, |_| {}).unwrap();
+        let msg = trajectory_msg(&pl, 5, Some(3.0));
+        let back = planned_trajectory(&msg).unwrap().unwrap();
+        assert_eq!(back.len(), 50);
+        assert_eq!(back.start, 3.0);
+        assert_eq!(back.gains[7], pl.solution.gains[7]);
+        assert_eq!(back.states[9], pl.solution.states[9]);
+        assert!(planned_trajectory(&trajectory_msg(&pl, 5, None)).unwrap().is_none());
+        let mut bad = msg.clone();
+        bad.theta[3] = f64::NAN;
+        assert!(planned_trajectory(&bad).unwrap_err().contains("theta[3]"));
+        bad.theta.pop();
+        assert!(planned_trajectory(&bad).unwrap_err().contains("theta has 49"));
+    }
+}

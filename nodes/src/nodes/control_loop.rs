@@ -1,0 +1,170 @@
+//! The loop both controllers share: follow the latest executable plan from
+//! `planner/trajectory`, answer every joint state with one command stamped like it, go safe
+//! (and say so on `/diagnostics`) when the joint states stop, and reject bad input.
+
+use super::{shutdown_signal, NodeError};
+use crate::convert::planned_trajectory;
+use crate::ros::params::NodeParams;
+use crate::ros::time::to_seconds;
+use crate::ros::{qos, RosNode};
+use futures::StreamExt;
+use pe_hybrid::control::PlannedTrajectory;
+use pe_hybrid_msgs::*;
+use serde::Serialize;
+use std::time::{Duration, Instant};
+
+/// One measured sample of the arm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmSample {
+    /// Plant time [s].
+    pub t: f64,
+    pub theta: f64,
+    pub theta_dot: f64,
+    /// The load cell's PAM torque of this step (or the one before), if it has arrived.
+    pub pam_torque: Option<f64>,
+}
+
+/// What a command says about itself, for `/diagnostics`.
+pub struct Status {
+    pub level: u8,
+    pub message: String,
+    pub values: Vec<(&'static str, String)>,
+}
+
+/// A controller's law.
+pub trait ControlLaw {
+    type Msg: Serialize + RosType + Send + std::fmt::Debug + 'static;
+    /// A new plan starts.
+    fn new_plan(&mut self, plan: &PlannedTrajectory);
+    /// The command answering `sample` (`plan` is the one being followed, if any).
+    fn command(&mut self, header: Header, sample: &ArmSample, plan: Option<&PlannedTrajectory>) -> (Self::Msg, Status);
+    /// The safe command.
+    fn safe(&mut self, header: Header) -> Self::Msg;
+}
+
+/// Common controller parameters (flattened into each node's).
+pub trait ControllerParams: NodeParams {
+    /// Control period [s].
+    fn period(&self) -> f64;
+    /// Joint states missing for this many periods: go safe.
+    fn stale_periods(&self) -> u32;
+}
+
+/// Runs a controller node until SIGINT/SIGTERM.
+pub async fn run<P, L>(
+    mut rn: RosNode<P>,
+    command_topic: &str,
+    make_law: impl Fn(&P) -> Result<L, String>,
+) -> Result<(), NodeError>
+where
+    P: ControllerParams,
+    L: ControlLaw,
+{
+    let cfg = |e: String| NodeError::Config(e);
+    let mut law = make_law(&rn.params()).map_err(cfg)?;
+    let traj_sub = rn.subscription::<HybridTrajectory>("planner/trajectory", qos::latched()).map_err(cfg)?;
+    let js_sub = rn.subscription::<JointState>("joint_states", qos::reliable(10)).map_err(cfg)?;
+    let pam_sub = rn.subscription::<PamState>("pam/state", qos::reliable(10)).map_err(cfg)?;
+    let cmd_pub = rn.publisher::<L::Msg>(command_topic, qos::reliable(10)).map_err(cfg)?;
+    let mut diag = rn.diagnostics().map_err(cfg)?;
+    rn.spin().map_err(cfg)?;
+    let log = rn.logger.clone();
+    log.info(&format!("publishing {}", rn.names.resolve(command_topic).unwrap_or_default()));
+
+    let mut trajs = Box::pin(traj_sub.async_stream());
+    let mut states = Box::pin(js_sub.async_stream());
+    let mut pams = Box::pin(pam_sub.async_stream());
+    let shutdown = shutdown_signal();
+    tokio::pin!(shutdown);
+    let params = rn.params();
+    let mut watchdog = tokio::time::interval(Duration::from_secs_f64(params.period()));
+    watchdog.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+
+    let mut plan: Option<PlannedTrajectory> = None;
+    let mut last_pam: Option<(i64, f64)> = None;
+    let mut last_state: Option<(Instant, Header, f64)> = None;
+    let mut stale = false;
+    let mut last_plan_id = 0;
+    loop {
+        tokio::select! {
+            // Biased: a step's PAM state is taken before its joint state when both are ready.
+            biased;
+            _ = &mut shutdown => break,
+            Some(Ok((m, _))) = pams.next() => {
+                if m.torque.is_finite() {
+                    last_pam = Some((m.header.stamp.to_nanos(), m.torque));
+                }
+            }
+            Some(r) = trajs.next() => match r {
+                Ok((m, _)) => match planned_trajectory(&m) {
+                    Ok(Some(p)) => {
+                        if p.plan_id != last_plan_id {
+                            log.info(&format!("plan {} ({} steps) starts at t = {:.3} s", p.plan_id, p.len(), p.start));
+                            last_plan_id = p.plan_id;
+                            law.new_plan(&p);
+                            plan = Some(p);
+                        }
+                    }
+                    Ok(None) => log.debug(&format!("plan {} is not to be executed", m.plan_id)),
+                    Err(e) => {
+                        let msg = format!("rejected trajectory {}: {e}", m.plan_id);
+                        log.warn(&msg);
+                        diag.report(DiagnosticStatus::WARN, &msg, &[], last_state.as_ref().map_or(0.0, |s| s.2));
+                    }
+                },
+                Err(e) => log.warn(&format!("trajectory: {e:?}")),
+            },
+            Some(r) = states.next() => {
+                let Ok((m, _)) = r else { continue };
+                let t = to_seconds(&m.header.stamp);
+                let (theta, theta_dot) = (m.position.first().copied(), m.velocity.first().copied());
+                let (Some(theta), Some(theta_dot)) = (theta, theta_dot) else {
+                    diag.report(DiagnosticStatus::WARN, "rejected a joint state without position or velocity", &[], t);
+                    continue;
+                };
+                if !(theta.is_finite() && theta_dot.is_finite() && t.is_finite()) {
+                    let msg = format!("rejected a non-finite joint state (theta {theta}, theta_dot {theta_dot})");
+                    log.warn(&msg);
+                    diag.report(DiagnosticStatus::WARN, &msg, &[], t);
+                    continue;
+                }
+                let stamp_ns = m.header.stamp.to_nanos();
+                // The load cell's reading of this step, or of the one before if it is late.
+                let window = (2.0 * params.period() * 1e9) as i64;
+                let pam_torque = last_pam
+                    .filter(|(s, _)| *s <= stamp_ns && stamp_ns - *s <= window)
+                    .map(|(_, v)| v);
+                let sample = ArmSample { t, theta, theta_dot, pam_torque };
+                if stale {
+                    log.info("joint states are back: resuming");
+                    stale = false;
+                }
+                // A plan that has ended is dropped.
+                if plan.as_ref().is_some_and(|p| t >= p.end()) {
+                    log.info(&format!("plan {} finished", plan.as_ref().map_or(0, |p| p.plan_id)));
+                    plan = None;
+                }
+                let (cmd, status) = law.command(m.header.clone(), &sample, plan.as_ref());
+                if let Err(e) = cmd_pub.publish(cmd) {
+                    log.warn(&format!("could not publish the command: {e:?}"));
+                }
+                diag.report(status.level, &status.message, &status.values.iter().map(|(k, v)| (*k, v.clone())).collect::<Vec<_>>(), t);
+                last_state = Some((Instant::now(), m.header, t));
+            }
+            _ = watchdog.tick() => {
+                let limit = Duration::from_secs_f64(params.period() * params.stale_periods() as f64);
+                if let Some((at, header, t)) = &last_state {
+                    if !stale && at.elapsed() > limit {
+                        stale = true;
+                        let msg = format!("no joint state for {} periods: safe command", params.stale_periods());
+                        log.warn(&msg);
+                        let _ = cmd_pub.publish(law.safe(header.clone()));
+                        diag.report(DiagnosticStatus::WARN, &msg, &[], *t);
+                    }
+                }
+            }
+        }
+    }
+    log.info("shutting down");
+    Ok(())
+}

@@ -1,0 +1,67 @@
+//! The suite's nodes, each a thin adapter: parameters -> core -> messages.
+
+pub mod control_loop;
+pub mod motor_stabilizer;
+pub mod pam_converter;
+pub mod planner;
+pub mod plant_bridge;
+
+/// Runs a node's `main`: a tokio runtime, one-line start-up errors, exit code 2 for bad
+/// configuration and 1 for run-time failures.
+pub fn run_main<F, Fut>(f: F) -> std::process::ExitCode
+where
+    F: FnOnce() -> Fut,
+    Fut: std::future::Future<Output = Result<(), NodeError>>,
+{
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("error: cannot start the async runtime: {e}");
+            return std::process::ExitCode::from(1);
+        }
+    };
+    match rt.block_on(f()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(NodeError::Config(m)) => {
+            eprintln!("error: {m}");
+            std::process::ExitCode::from(2)
+        }
+        Err(NodeError::Runtime(m)) => {
+            eprintln!("error: {m}");
+            std::process::ExitCode::from(1)
+        }
+    }
+}
+
+/// Why a node stopped.
+#[derive(Debug)]
+pub enum NodeError {
+    /// Bad arguments, parameters or environment (exit 2).
+    Config(String),
+    /// A failure while running (exit 1).
+    Runtime(String),
+}
+
+/// Waits for SIGINT or SIGTERM.
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        let mut term = match signal(SignalKind::terminate()) {
+            Ok(s) => s,
+            Err(_) => return std::future::pending().await,
+        };
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => {}
+            _ = term.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}

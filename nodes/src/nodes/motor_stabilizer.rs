@@ -1,0 +1,109 @@
+//! The motor/LQR stabilizer node: the planned motor torque plus the iLQG feedback along the
+//! plan; near the upright an LQR takes over (and holds the arm up once a swing-up ends);
+//! clamped to the motor limit; zero torque with no plan.
+
+use super::control_loop::{self, ArmSample, ControlLaw, ControllerParams, Status};
+use super::NodeError;
+use crate::ros::params::NodeParams;
+use crate::ros::RosNode;
+use pe_hybrid::control::{MotorController, MotorMode, MotorSettings, PlannedTrajectory};
+use pe_hybrid::model::ModelParams;
+use pe_hybrid::State;
+use pe_hybrid_msgs::{DiagnosticStatus, Header, MotorCommand};
+use serde::{Deserialize, Serialize};
+
+/// The stabilizer's parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MotorStabilizerParams {
+    /// Control period [s].
+    pub period: f64,
+    /// Joint states missing this many periods: safe command.
+    pub stale_periods: u32,
+    pub motor: MotorSettings,
+    pub model: ModelParams,
+}
+
+impl Default for MotorStabilizerParams {
+    fn default() -> Self {
+        Self { period: 0.004, stale_periods: 3, motor: MotorSettings::default(), model: ModelParams::default() }
+    }
+}
+
+impl NodeParams for MotorStabilizerParams {
+    fn validate(&self) -> Result<(), String> {
+        if !(self.period.is_finite() && self.period > 0.0 && self.period <= 1.0) {
+            return Err(format!("parameter `period` = {} must be in (0, 1] s", self.period));
+        }
+        if self.stale_periods == 0 {
+            return Err("parameter `stale_periods` = 0 must be >= 1".into());
+        }
+        let m = &self.motor;
+        if !(m.motor_limit.is_finite() && m.motor_limit >= 0.0) {
+            return Err(format!("parameter `motor.motor_limit` = {} must be finite and >= 0", m.motor_limit));
+        }
+        if !(m.lqr_capture_angle.is_finite() && m.lqr_capture_angle > 0.0 && m.lqr_capture_angle < std::f64::consts::PI) {
+            return Err(format!("parameter `motor.lqr_capture_angle` = {} must be in (0, pi)", m.lqr_capture_angle));
+        }
+        self.model.validate().map_err(|e| format!("model.{e}"))?;
+        pe_hybrid::lqr::UprightLqr::new(&self.model, &m.lqr).map(|_| ()).map_err(|e| format!("motor.lqr: {e}"))
+    }
+}
+
+impl ControllerParams for MotorStabilizerParams {
+    fn period(&self) -> f64 {
+        self.period
+    }
+    fn stale_periods(&self) -> u32 {
+        self.stale_periods
+    }
+}
+
+struct MotorLaw {
+    controller: MotorController,
+}
+
+fn mode_code(m: MotorMode) -> u8 {
+    match m {
+        MotorMode::Safe => MotorCommand::MODE_SAFE,
+        MotorMode::Plan => MotorCommand::MODE_PLAN,
+        MotorMode::Lqr => MotorCommand::MODE_LQR,
+    }
+}
+
+impl ControlLaw for MotorLaw {
+    type Msg = MotorCommand;
+
+    fn new_plan(&mut self, _plan: &PlannedTrajectory) {}
+
+    fn command(&mut self, header: Header, s: &ArmSample, plan: Option<&PlannedTrajectory>) -> (MotorCommand, Status) {
+        let step = plan.and_then(|p| p.step_at(s.t).map(|st| (p.plan_id, st)));
+        let plan_id = step.map_or(0, |(id, _)| id);
+        // Without this step's load-cell reading, the PAM torque deviation counts as zero.
+        let tau_p = s.pam_torque.unwrap_or_else(|| step.map_or(0.0, |(_, st)| st.state[2]));
+        let x = State::new(s.theta, s.theta_dot, tau_p);
+        let out = self.controller.next(&x, step.as_ref().map(|(_, st)| st));
+        let level = if out.saturated { DiagnosticStatus::WARN } else { DiagnosticStatus::OK };
+        let message = match (out.mode, out.saturated) {
+            (MotorMode::Safe, _) => "idle: motor off".to_string(),
+            (MotorMode::Plan, false) => format!("following plan {plan_id}"),
+            (MotorMode::Lqr, false) => "LQR holding the upright".to_string(),
+            (_, true) => format!("torque {:.2} N m clamped to the motor limit", out.feedforward + out.feedback),
+        };
+        let msg = MotorCommand { header, plan_id, torque: out.torque, feedforward: out.feedforward, feedback: out.feedback, mode: mode_code(out.mode), saturated: out.saturated };
+        (msg, Status { level, message, values: vec![("torque", format!("{:.3}", out.torque))] })
+    }
+
+    fn safe(&mut self, header: Header) -> MotorCommand {
+        let out = self.controller.safe();
+        MotorCommand { header, plan_id: 0, torque: out.torque, feedforward: 0.0, feedback: 0.0, mode: MotorCommand::MODE_SAFE, saturated: false }
+    }
+}
+
+pub async fn run() -> Result<(), NodeError> {
+    let rn = RosNode::<MotorStabilizerParams>::start("motor_stabilizer", "/pe_arm").map_err(NodeError::Config)?;
+    control_loop::run(rn, "motor/torque_command", |p: &MotorStabilizerParams| {
+        Ok(MotorLaw { controller: MotorController::new(&p.model, p.motor).map_err(|e| e.to_string())? })
+    })
+    .await
+}

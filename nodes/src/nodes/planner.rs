@@ -1,0 +1,306 @@
+//! The planner node: serves `~/plan` (pe_hybrid_msgs/srv/PlanTrajectory), solves with the
+//! core's iLQG from the arm's measured state, publishes the result on `~/trajectory`
+//! (reliable, transient local) before replying, and with `execute: true` stamps it to start
+//! `execute_lead` seconds after the latest joint state, on the plant's clock.
+
+use super::{shutdown_signal, NodeError};
+use crate::convert::trajectory_msg;
+use crate::ros::params::NodeParams;
+use crate::ros::time::to_seconds;
+use crate::ros::{qos, RosNode};
+use futures::StreamExt;
+use pe_hybrid::model::ModelParams;
+use pe_hybrid::plan::plan;
+use pe_hybrid::preset::{Overrides, Preset, TaskType};
+use pe_hybrid::State;
+use pe_hybrid_msgs::*;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// The planner's parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerParams {
+    /// Preset for `task: swing` when the request names none.
+    pub swing_preset: String,
+    /// Preset for `task: swing_up` when the request names none.
+    pub swing_up_preset: String,
+    /// Longest duration a request may ask for [s].
+    pub max_duration: f64,
+    /// Execution starts this long after the latest joint state [s].
+    pub execute_lead: f64,
+    /// A joint state older than this (wall time) is not the arm's current state [s].
+    pub state_timeout: f64,
+    pub model: ModelParams,
+}
+
+impl Default for PlannerParams {
+    fn default() -> Self {
+        Self {
+            swing_preset: "paper-deg".into(),
+            swing_up_preset: "paper-swing-up".into(),
+            max_duration: 30.0,
+            execute_lead: 0.2,
+            state_timeout: 1.0,
+            model: ModelParams::default(),
+        }
+    }
+}
+
+impl NodeParams for PlannerParams {
+    fn validate(&self) -> Result<(), String> {
+        for (key, name, task) in [
+            ("swing_preset", &self.swing_preset, TaskType::Swing),
+            ("swing_up_preset", &self.swing_up_preset, TaskType::SwingUp),
+        ] {
+            let p = Preset::builtin(name).map_err(|e| format!("parameter `{key}`: {e}"))?;
+            if p.task != task {
+                return Err(format!("parameter `{key}` = {name} is a {} preset", p.task.name()));
+            }
+        }
+        let range = |key: &str, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && v >= lo && v <= hi {
+                Ok(())
+            } else {
+                Err(format!("parameter `{key}` = {v} is out of range: must be in [{lo}, {hi}]"))
+            }
+        };
+        range("max_duration", self.max_duration, 0.004, pe_hybrid::preset::MAX_DURATION)?;
+        range("execute_lead", self.execute_lead, 0.0, 10.0)?;
+        range("state_timeout", self.state_timeout, 0.0, 60.0)?;
+        self.model.validate().map_err(|e| format!("model.{e}"))
+    }
+}
+
+/// The latest arm state the planner has seen.
+#[derive(Debug, Clone, Copy)]
+struct ArmState {
+    stamp: f64,
+    theta: f64,
+    theta_dot: f64,
+    pam_torque: f64,
+    received: Instant,
+}
+
+fn finite_non_negative(field: &str, v: f64) -> Result<Option<f64>, String> {
+    if !v.is_finite() || v < 0.0 {
+        Err(format!("`{field}` = {v} must be a finite number >= 0 (0 = preset default)"))
+    } else if v == 0.0 {
+        Ok(None)
+    } else {
+        Ok(Some(v))
+    }
+}
+
+/// Checks a request and turns it into the preset and overrides to plan with.
+pub fn interpret(req: &PlanTrajectoryRequest, params: &PlannerParams) -> Result<(Preset, Overrides), String> {
+    let task = match req.task.as_str() {
+        "swing" => TaskType::Swing,
+        "swing_up" => TaskType::SwingUp,
+        other => return Err(format!("`task` = \"{other}\" is unknown: use \"swing\" or \"swing_up\"")),
+    };
+    let name = if req.preset.is_empty() {
+        match task {
+            TaskType::Swing => params.swing_preset.clone(),
+            TaskType::SwingUp => params.swing_up_preset.clone(),
+        }
+    } else {
+        req.preset.clone()
+    };
+    let preset = Preset::builtin(&name).map_err(|e| format!("`preset`: {e}"))?;
+    if preset.task != task {
+        return Err(format!("`preset` = {name} is a {} preset, not a {} one", preset.task.name(), task.name()));
+    }
+    if !req.offset.is_finite() {
+        return Err(format!("`offset` = {} must be finite", req.offset));
+    }
+    if !req.target_angle.is_finite() {
+        return Err(format!("`target_angle` = {} must be finite", req.target_angle));
+    }
+    let duration = finite_non_negative("duration", req.duration)?;
+    if let Some(d) = duration {
+        if d > params.max_duration {
+            return Err(format!("`duration` = {d} s is over the maximum of {} s (parameter max_duration)", params.max_duration));
+        }
+    }
+    if duration.is_none() && preset.duration > params.max_duration {
+        return Err(format!("the preset's duration {} s is over max_duration {} s", preset.duration, params.max_duration));
+    }
+    let overrides = Overrides {
+        frequency: finite_non_negative("frequency", req.frequency)?,
+        amplitude: finite_non_negative("amplitude", req.amplitude)?,
+        offset: (req.offset != 0.0).then_some(req.offset),
+        duration,
+        target_angle: (req.target_angle != 0.0).then_some(req.target_angle),
+    };
+    // The preset's own range checks, naming the field.
+    preset.to_spec(&overrides).map_err(|e| format!("{e}"))?;
+    Ok((preset, overrides))
+}
+
+fn failure(message: String) -> PlanTrajectoryResponse {
+    PlanTrajectoryResponse {
+        success: false,
+        message,
+        ..Default::default()
+    }
+}
+
+pub async fn run() -> Result<(), NodeError> {
+    let mut rn = RosNode::<PlannerParams>::start("planner", "/pe_arm").map_err(NodeError::Config)?;
+    let cfg = |e: String| NodeError::Config(e);
+    let server = rn
+        .server::<PlanTrajectoryRequest, PlanTrajectoryResponse>("~/plan", &plan_trajectory_service_type())
+        .map_err(cfg)?;
+    let traj_pub = rn.publisher::<HybridTrajectory>("~/trajectory", qos::latched()).map_err(cfg)?;
+    let js_sub = rn.subscription::<JointState>("joint_states", qos::reliable(10)).map_err(cfg)?;
+    let pam_sub = rn.subscription::<PamState>("pam/state", qos::reliable(10)).map_err(cfg)?;
+    let mut diag = rn.diagnostics().map_err(cfg)?;
+    rn.spin().map_err(cfg)?;
+    let log = rn.logger.clone();
+    log.info(&format!(
+        "serving {} ({:?} service mapping)",
+        rn.names.resolve("~/plan").unwrap_or_default(),
+        rn.env.service_mapping()
+    ));
+
+    let mut next_id: u64 = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as u64)
+        .unwrap_or(1)
+        * 1000;
+    let mut arm: Option<ArmState> = None;
+    let mut last_pam = 0.0;
+    let mut js = Box::pin(js_sub.async_stream());
+    let mut pam = Box::pin(pam_sub.async_stream());
+    let mut requests = Box::pin(server.receive_request_stream());
+    let shutdown = shutdown_signal();
+    tokio::pin!(shutdown);
+    diag.report(DiagnosticStatus::OK, "ready", &[], 0.0);
+
+    loop {
+        tokio::select! {
+            _ = &mut shutdown => break,
+            Some(Ok((m, _))) = pam.next() => {
+                if m.torque.is_finite() { last_pam = m.torque; }
+            }
+            Some(Ok((m, _))) = js.next() => {
+                let ok = m.position.first().is_some_and(|v| v.is_finite())
+                    && m.velocity.first().is_some_and(|v| v.is_finite());
+                if ok {
+                    arm = Some(ArmState {
+                        stamp: to_seconds(&m.header.stamp),
+                        theta: m.position[0],
+                        theta_dot: m.velocity[0],
+                        pam_torque: last_pam,
+                        received: Instant::now(),
+                    });
+                }
+            }
+            Some(r) = requests.next() => {
+                let (id, req) = match r {
+                    Ok(x) => x,
+                    Err(e) => { log.warn(&format!("bad service request: {e:?}")); continue; }
+                };
+                let params = rn.params();
+                let reply = match interpret(&req, &params) {
+                    Err(message) => {
+                        log.warn(&format!("rejected request: {message}"));
+                        diag.report(DiagnosticStatus::WARN, &format!("rejected request: {message}"), &[], arm.map_or(0.0, |a| a.stamp));
+                        failure(message)
+                    }
+                    Ok((preset, overrides)) => {
+                        let fresh = arm.filter(|a| a.received.elapsed().as_secs_f64() <= params.state_timeout);
+                        if req.execute && fresh.is_none() {
+                            let message = format!(
+                                "cannot execute: no joint state from the arm on {} in the last {} s",
+                                rn.names.resolve("joint_states").unwrap_or_default(), params.state_timeout);
+                            log.warn(&message);
+                            failure(message)
+                        } else {
+                            let mut spec = preset.to_spec(&overrides).expect("checked by interpret");
+                            // Plan from where the arm is when it will execute.
+                            if let (true, Some(a)) = (req.execute, fresh) {
+                                spec.initial_state = Some(State::new(a.theta, a.theta_dot, a.pam_torque.max(0.0)));
+                            }
+                            let model = params.model;
+                            let settings = preset.solver;
+                            let solved = tokio::task::spawn_blocking(move || plan(&model, &spec, &settings, |_| {})).await;
+                            match solved {
+                                Ok(Ok(p)) => {
+                                    next_id += 1;
+                                    let start = if req.execute { fresh.map(|a| a.stamp + params.execute_lead) } else { None };
+                                    let msg = trajectory_msg(&p, next_id, start);
+                                    let m = p.metrics;
+                                    // The trajectory goes out first, on the topic; the reply stays small.
+                                    match traj_pub.async_publish(msg).await {
+                                        Err(e) => failure(format!("could not publish the trajectory: {e:?}")),
+                                        Ok(()) => {
+                                            let message = format!(
+                                                "{} with preset {}: {} steps, cost {:.6e}, {} iterations, {:.1} ms, {:?}{}",
+                                                preset.task.name(), preset.name, p.solution.controls.len(), m.cost, m.iterations, m.solve_ms, m.stop,
+                                                start.map_or(String::new(), |s| format!(", executing at t = {s:.3} s")));
+                                            log.info(&message);
+                                            diag.report(
+                                                if m.stop.converged() { DiagnosticStatus::OK } else { DiagnosticStatus::WARN },
+                                                if m.stop.converged() { "last plan converged" } else { "last plan did not converge" },
+                                                &[("plan_id", next_id.to_string()), ("cost", format!("{:.6e}", m.cost)),
+                                                  ("iterations", m.iterations.to_string()), ("stop", format!("{:?}", m.stop))],
+                                                fresh.map_or(0.0, |a| a.stamp));
+                                            PlanTrajectoryResponse {
+                                                success: true,
+                                                message,
+                                                plan_id: next_id,
+                                                cost: m.cost,
+                                                iterations: m.iterations as u32,
+                                                solve_time: m.solve_ms * 1e-3,
+                                                n_steps: p.solution.controls.len() as u32,
+                                            }
+                                        }
+                                    }
+                                }
+                                Ok(Err(e)) => failure(format!("solver: {e}")),
+                                Err(e) => failure(format!("solver task failed: {e}")),
+                            }
+                        }
+                    }
+                };
+                if let Err(e) = server.async_send_response(id, reply).await {
+                    log.warn(&format!("could not send the reply: {e:?}"));
+                }
+            }
+        }
+    }
+    log.info("shutting down");
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn req(task: &str) -> PlanTrajectoryRequest {
+        PlanTrajectoryRequest { task: task.into(), frequency: 2.0, ..Default::default() }
+    }
+
+    #[test]
+    fn requests_are_checked_field_by_field() {
+        let p = PlannerParams::default();
+        assert!(interpret(&req("swing"), &p).is_ok());
+        assert!(interpret(&req("swing_up"), &p).is_ok());
+        let e = interpret(&req("jump"), &p).unwrap_err();
+        assert!(e.contains("`task`"), "{e}");
+        let e = interpret(&PlanTrajectoryRequest { frequency: -1.0, ..req("swing") }, &p).unwrap_err();
+        assert!(e.contains("`frequency`"), "{e}");
+        let e = interpret(&PlanTrajectoryRequest { frequency: f64::NAN, ..req("swing") }, &p).unwrap_err();
+        assert!(e.contains("`frequency`"), "{e}");
+        let e = interpret(&PlanTrajectoryRequest { duration: 31.0, ..req("swing") }, &p).unwrap_err();
+        assert!(e.contains("`duration`") && e.contains("max_duration"), "{e}");
+        let e = interpret(&PlanTrajectoryRequest { amplitude: f64::INFINITY, ..req("swing") }, &p).unwrap_err();
+        assert!(e.contains("`amplitude`"), "{e}");
+        let e = interpret(&PlanTrajectoryRequest { preset: "paper-deg".into(), ..req("swing_up") }, &p).unwrap_err();
+        assert!(e.contains("`preset`"), "{e}");
+        let e = interpret(&PlanTrajectoryRequest { frequency: 99.0, ..req("swing") }, &p).unwrap_err();
+        assert!(e.contains("frequency"), "{e}");
+    }
+}

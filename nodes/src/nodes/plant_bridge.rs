@@ -1,0 +1,253 @@
+//! The plant bridge: runs a plant (the simulated arm; the hardware bridge is the other
+//! implementation of the same `Plant` trait) at `rate` Hz, applies the latest valid commands,
+//! and publishes `joint_states`, `pam/state` and `/clock`.
+//!
+//! With `lockstep: true` plant time advances only once the commands answering this step's
+//! state have arrived (or `lockstep_timeout` passes), so a 10 s task runs faster than real
+//! time and repeats exactly; otherwise it runs on the wall clock.
+
+use super::{shutdown_signal, NodeError};
+use crate::ros::params::NodeParams;
+use crate::ros::time::to_time;
+use crate::ros::{qos, RosNode};
+use futures::StreamExt;
+use pe_hybrid::model::ModelParams;
+use pe_hybrid::plant::{Command, Measurement, Plant, SimConfig, SimPlant};
+use pe_hybrid_msgs::*;
+use serde::{Deserialize, Serialize};
+use std::time::Duration;
+
+/// The bridge's parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantBridgeParams {
+    /// `sim` (the simulated arm) or `hardware` (the UDP bridge; not available yet).
+    pub mode: String,
+    /// Control rate [Hz]; the plant advances 1/rate per step.
+    pub rate: f64,
+    /// Advance only when the step's commands have arrived.
+    pub lockstep: bool,
+    /// In lockstep, the longest wait for a step's commands (wall time) [s].
+    pub lockstep_timeout: f64,
+    /// A command older than this many periods is stale: that actuator goes safe.
+    pub command_timeout_periods: u32,
+    /// Publish `/clock` with the plant time.
+    pub publish_clock: bool,
+    /// If either actuator's commands go stale, both go safe (a hybrid half-driven can
+    /// overshoot).
+    pub safe_together: bool,
+    /// The joint's name in `joint_states`.
+    pub joint_name: String,
+    pub sim: SimConfig,
+    pub model: ModelParams,
+}
+
+impl Default for PlantBridgeParams {
+    fn default() -> Self {
+        Self {
+            mode: "sim".into(),
+            rate: 250.0,
+            lockstep: false,
+            lockstep_timeout: 0.2,
+            command_timeout_periods: 3,
+            publish_clock: true,
+            safe_together: true,
+            joint_name: "knee".into(),
+            sim: SimConfig::default(),
+            model: ModelParams::default(),
+        }
+    }
+}
+
+impl NodeParams for PlantBridgeParams {
+    fn validate(&self) -> Result<(), String> {
+        if self.mode != "sim" && self.mode != "hardware" {
+            return Err(format!("parameter `mode` = {} must be `sim` or `hardware`", self.mode));
+        }
+        if !(self.rate.is_finite() && self.rate >= 1.0 && self.rate <= 5000.0) {
+            return Err(format!("parameter `rate` = {} is out of range: must be in [1, 5000] Hz", self.rate));
+        }
+        if !(self.lockstep_timeout.is_finite() && self.lockstep_timeout > 0.0 && self.lockstep_timeout <= 10.0) {
+            return Err(format!("parameter `lockstep_timeout` = {} must be in (0, 10] s", self.lockstep_timeout));
+        }
+        if self.command_timeout_periods == 0 {
+            return Err("parameter `command_timeout_periods` = 0 must be >= 1".into());
+        }
+        if self.sim.substeps == 0 || self.sim.substeps > 1000 {
+            return Err(format!("parameter `sim.substeps` = {} must be in [1, 1000]", self.sim.substeps));
+        }
+        if !(self.sim.motor_limit.is_finite() && self.sim.motor_limit >= 0.0) {
+            return Err(format!("parameter `sim.motor_limit` = {} must be finite and >= 0", self.sim.motor_limit));
+        }
+        for (k, v) in [
+            ("sim.noise.angle_std", self.sim.noise.angle_std),
+            ("sim.noise.velocity_std", self.sim.noise.velocity_std),
+            ("sim.noise.pressure_std", self.sim.noise.pressure_std),
+            ("sim.noise.force_std", self.sim.noise.force_std),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("parameter `{k}` = {v} must be finite and >= 0"));
+            }
+        }
+        let p = &self.model.pam;
+        if !(self.sim.initial_pressure >= p.regulator_min && self.sim.initial_pressure <= p.regulator_max) {
+            return Err(format!("parameter `sim.initial_pressure` = {} is outside the regulator range", self.sim.initial_pressure));
+        }
+        self.model.validate().map_err(|e| format!("model.{e}"))
+    }
+}
+
+/// The latest accepted command of one actuator, with the plant step it answers.
+#[derive(Debug, Clone, Copy)]
+struct Latest {
+    value: f64,
+    step: i64,
+}
+
+fn stamp_ns(h: &Header) -> i64 {
+    h.stamp.to_nanos()
+}
+
+pub async fn run() -> Result<(), NodeError> {
+    let mut rn = RosNode::<PlantBridgeParams>::start("plant_bridge", "/pe_arm").map_err(NodeError::Config)?;
+    let params = rn.params();
+    if params.mode == "hardware" {
+        return Err(NodeError::Config(
+            "parameter `mode` = hardware: the hardware bridge is not available in this build; use `sim`".into(),
+        ));
+    }
+    let cfg = |e: String| NodeError::Config(e);
+    let js_pub = rn.publisher::<JointState>("joint_states", qos::reliable(10)).map_err(cfg)?;
+    let pam_pub = rn.publisher::<PamState>("pam/state", qos::reliable(10)).map_err(cfg)?;
+    let clock_pub = rn.publisher::<Clock>("/clock", qos::reliable(1)).map_err(cfg)?;
+    let pcmd_sub = rn.subscription::<PressureCommand>("pam/pressure_command", qos::reliable(10)).map_err(cfg)?;
+    let mcmd_sub = rn.subscription::<MotorCommand>("motor/torque_command", qos::reliable(10)).map_err(cfg)?;
+    let mut diag = rn.diagnostics().map_err(cfg)?;
+    rn.spin().map_err(cfg)?;
+    let log = rn.logger.clone();
+
+    let mut plant: Box<dyn Plant + Send> = Box::new(SimPlant::new(&params.model, &params.sim));
+    let dt = 1.0 / params.rate;
+    let dt_ns = (dt * 1e9).round() as i64;
+    log.info(&format!(
+        "simulated arm at {} Hz, {}",
+        params.rate,
+        if params.lockstep { "lockstep" } else { "real time" }
+    ));
+    let mut pcmds = Box::pin(pcmd_sub.async_stream());
+    let mut mcmds = Box::pin(mcmd_sub.async_stream());
+    let shutdown = shutdown_signal();
+    tokio::pin!(shutdown);
+    let mut ticker = tokio::time::interval(Duration::from_secs_f64(dt));
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+
+    let (mut pressure, mut motor): (Option<Latest>, Option<Latest>) = (None, None);
+    let mut rejected: u64 = 0;
+    let mut last_problem = String::new();
+    let mut step: i64 = 0;
+    let reg = (params.model.pam.regulator_min, params.model.pam.regulator_max);
+    let motor_limit = params.sim.motor_limit;
+    'run: loop {
+        let t = step as f64 * dt;
+        let now_ns = step * dt_ns;
+        let m: Measurement = match plant.read() {
+            Ok(m) => m,
+            Err(e) => return Err(NodeError::Runtime(format!("plant: {e}"))),
+        };
+        let header = Header::at(ros2_client::builtin_interfaces::Time::from_nanos(now_ns));
+        let _ = pam_pub.publish(PamState {
+            header: header.clone(),
+            pressure: m.pressure,
+            pressure_command: m.pressure_command,
+            force: m.force,
+            torque: m.pam_torque,
+            contraction: m.contraction,
+        });
+        let _ = js_pub.publish(JointState {
+            header: header.clone(),
+            name: vec![params.joint_name.clone()],
+            position: vec![m.theta],
+            velocity: vec![m.theta_dot],
+            effort: vec![m.total_torque()],
+        });
+        if params.publish_clock {
+            let _ = clock_pub.publish(Clock { clock: to_time(t) });
+        }
+
+        // Gather commands until this step's arrive (lockstep) or the next tick (real time).
+        let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(params.lockstep_timeout);
+        loop {
+            let have_both = pressure.is_some_and(|c| c.step == step) && motor.is_some_and(|c| c.step == step);
+            if params.lockstep && have_both {
+                break;
+            }
+            tokio::select! {
+                _ = &mut shutdown => break 'run,
+                _ = tokio::time::sleep_until(deadline), if params.lockstep => break,
+                _ = ticker.tick(), if !params.lockstep => break,
+                Some(Ok((c, _))) = pcmds.next() => {
+                    let ok = c.pressure.is_finite() && c.pressure >= reg.0 - 1e-9 && c.pressure <= reg.1 + 1e-9;
+                    if ok {
+                        pressure = Some(Latest { value: c.pressure, step: stamp_ns(&c.header) / dt_ns.max(1) });
+                    } else {
+                        rejected += 1;
+                        last_problem = format!("rejected pressure command {} MPa (outside [{}, {}] or not finite)", c.pressure, reg.0, reg.1);
+                        log.warn(&last_problem);
+                    }
+                }
+                Some(Ok((c, _))) = mcmds.next() => {
+                    let ok = c.torque.is_finite() && c.torque.abs() <= motor_limit + 1e-9;
+                    if ok {
+                        motor = Some(Latest { value: c.torque, step: stamp_ns(&c.header) / dt_ns.max(1) });
+                    } else {
+                        rejected += 1;
+                        last_problem = format!("rejected motor command {} N m (over the limit {motor_limit} or not finite)", c.torque);
+                        log.warn(&last_problem);
+                    }
+                }
+            }
+        }
+
+        // Stale commands are not applied: that actuator goes safe.
+        let timeout = params.command_timeout_periods as i64;
+        let fresh = |c: Option<Latest>| c.filter(|c| step - c.step < timeout && c.step <= step);
+        let (mut p, mut mo) = (fresh(pressure), fresh(motor));
+        if params.safe_together && (p.is_none() || mo.is_none()) {
+            (p, mo) = (None, None);
+        }
+        let cmd = Command {
+            pressure: p.map_or(Command::SAFE.pressure, |c| c.value),
+            motor_torque: mo.map_or(Command::SAFE.motor_torque, |c| c.value),
+        };
+        let (level, message) = match (p.is_some(), mo.is_some()) {
+            (true, true) if last_problem.is_empty() => (DiagnosticStatus::OK, "running".to_string()),
+            (true, true) => (DiagnosticStatus::WARN, last_problem.clone()),
+            (false, false) if fresh(pressure).is_some() || fresh(motor).is_some() => (
+                DiagnosticStatus::WARN,
+                format!("{} commands stale: PAM vented, motor off", if fresh(pressure).is_none() { "pressure" } else { "motor" }),
+            ),
+            (false, false) => (DiagnosticStatus::WARN, "no fresh commands: PAM vented, motor off".to_string()),
+            (false, true) => (DiagnosticStatus::WARN, "pressure commands stale: PAM vented".to_string()),
+            (true, false) => (DiagnosticStatus::WARN, "motor commands stale: motor off".to_string()),
+        };
+        diag.report(level, &message, &[
+            ("time", format!("{t:.3}")),
+            ("theta", format!("{:.4}", m.theta)),
+            ("rejected_commands", rejected.to_string()),
+        ], t);
+        last_problem.clear();
+        if let Err(e) = plant.write(&cmd) {
+            log.warn(&format!("plant refused a command: {e}"));
+        }
+        if let Err(e) = plant.advance(dt) {
+            return Err(NodeError::Runtime(format!("plant: {e}")));
+        }
+        step += 1;
+        if params.lockstep {
+            // Let other tasks (the spinner) run even when every step's commands are ready.
+            tokio::task::yield_now().await;
+        }
+    }
+    log.info("shutting down");
+    Ok(())
+}

@@ -1,0 +1,280 @@
+//! Typed, validated node parameters in the ROS 2 way.
+//!
+//! A node's parameters are one serde struct (defaults from `Default`). They come from, in
+//! order: the defaults, each `--params-file` (the ROS 2 YAML layout: node keys such as
+//! `planner`, `/pe_arm/planner` or the wildcard `/**`, each with `ros__parameters:`), and
+//! each `-p name:=value`. Nested keys become dotted ROS parameter names (`pi.kp`). A key the
+//! struct does not have is an error naming it; so is a value `validate` refuses. The same
+//! rules run when a parameter is set at run time (`ros2 param set`).
+
+use ros2_client::ParameterValue;
+use serde::{de::DeserializeOwned, Serialize};
+use serde_yaml::{Mapping, Value};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// Parameters by dotted name.
+pub type Flat = BTreeMap<String, Value>;
+
+/// A node's parameter struct.
+pub trait NodeParams: Serialize + DeserializeOwned + Default + Clone + Send + Sync + 'static {
+    /// Checks every value; the message names the key and the allowed range.
+    fn validate(&self) -> Result<(), String>;
+}
+
+/// A parameter problem, naming the key (and file) at fault.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ParamError {
+    #[error("unknown parameter `{key}`{origin}")]
+    Unknown { key: String, origin: String },
+    #[error("parameter `{key}`{origin}: {message}")]
+    BadValue {
+        key: String,
+        origin: String,
+        message: String,
+    },
+    #[error("{0}")]
+    Invalid(String),
+    #[error("params file {path}: {message}")]
+    File { path: String, message: String },
+}
+
+/// Flattens a YAML mapping into dotted names; sequences and scalars are leaves.
+pub fn flatten(prefix: &str, value: &Value, out: &mut Flat) {
+    match value {
+        Value::Mapping(m) => {
+            for (k, v) in m {
+                let key = match k {
+                    Value::String(s) => s.clone(),
+                    other => serde_yaml::to_string(other).unwrap_or_default().trim().to_string(),
+                };
+                let name = if prefix.is_empty() { key } else { format!("{prefix}.{key}") };
+                flatten(&name, v, out);
+            }
+        }
+        leaf => {
+            out.insert(prefix.to_string(), leaf.clone());
+        }
+    }
+}
+
+/// The inverse of [`flatten`].
+pub fn unflatten(flat: &Flat) -> Value {
+    let mut root = Mapping::new();
+    for (name, v) in flat {
+        let parts: Vec<&str> = name.split('.').collect();
+        let mut node = &mut root;
+        for p in &parts[..parts.len() - 1] {
+            let entry = node
+                .entry(Value::String(p.to_string()))
+                .or_insert_with(|| Value::Mapping(Mapping::new()));
+            if !entry.is_mapping() {
+                *entry = Value::Mapping(Mapping::new());
+            }
+            node = entry.as_mapping_mut().expect("just made a mapping");
+        }
+        node.insert(Value::String(parts[parts.len() - 1].to_string()), v.clone());
+    }
+    Value::Mapping(root)
+}
+
+/// The flat defaults of `P`.
+pub fn defaults<P: NodeParams>() -> Flat {
+    let mut flat = Flat::new();
+    flatten("", &serde_yaml::to_value(P::default()).expect("params serialize"), &mut flat);
+    flat
+}
+
+/// Builds `P` from flat values, checking every key and value.
+pub fn build<P: NodeParams>(flat: &Flat) -> Result<P, ParamError> {
+    let p: P = serde_yaml::from_value(unflatten(flat)).map_err(|e| ParamError::Invalid(e.to_string()))?;
+    p.validate().map_err(ParamError::Invalid)?;
+    Ok(p)
+}
+
+/// Overlays `(key, value)` onto `flat`, refusing keys the defaults do not have.
+pub fn overlay(flat: &mut Flat, key: &str, value: Value, origin: &str) -> Result<(), ParamError> {
+    if !flat.contains_key(key) {
+        // A whole sub-mapping given at once (`pi: {kp: 1}`) is flattened by the caller.
+        return Err(ParamError::Unknown {
+            key: key.to_string(),
+            origin: origin.to_string(),
+        });
+    }
+    flat.insert(key.to_string(), value);
+    Ok(())
+}
+
+/// The `ros__parameters` of every entry of a params file that applies to the node, in file
+/// order (`/**`, `/**/name`, `name`, `/ns/name`).
+pub fn params_file_entries(text: &str, path: &Path, fq_node: &str, node: &str) -> Result<Vec<Flat>, ParamError> {
+    let file_err = |message: String| ParamError::File {
+        path: path.display().to_string(),
+        message,
+    };
+    let doc: Value = serde_yaml::from_str(text).map_err(|e| file_err(e.to_string()))?;
+    let top = doc
+        .as_mapping()
+        .ok_or_else(|| file_err("the top level must be a mapping of node names".into()))?;
+    let mut out = vec![];
+    for (k, v) in top {
+        let key = k.as_str().ok_or_else(|| file_err("node keys must be strings".into()))?;
+        let applies = key == "/**"
+            || key == node
+            || key == fq_node
+            || key.strip_prefix("/**/").is_some_and(|n| n == node)
+            || key.strip_prefix('/').is_some_and(|k| k == fq_node.trim_start_matches('/'));
+        if !applies {
+            continue;
+        }
+        let params = v
+            .get("ros__parameters")
+            .ok_or_else(|| file_err(format!("`{key}` has no `ros__parameters`")))?;
+        let mut flat = Flat::new();
+        flatten("", params, &mut flat);
+        out.push(flat);
+    }
+    Ok(out)
+}
+
+/// A flat value as a ROS parameter value (`None` for null: not declared).
+pub fn to_parameter_value(v: &Value) -> Option<ParameterValue> {
+    Some(match v {
+        Value::Bool(b) => ParameterValue::Boolean(*b),
+        Value::Number(n) if n.is_i64() || n.is_u64() => ParameterValue::Integer(n.as_i64().unwrap_or(i64::MAX)),
+        Value::Number(n) => ParameterValue::Double(n.as_f64().unwrap_or(f64::NAN)),
+        Value::String(s) => ParameterValue::String(s.clone()),
+        Value::Sequence(items) if items.iter().all(|i| i.is_f64() || i.is_i64()) && !items.is_empty() => {
+            ParameterValue::DoubleArray(items.iter().filter_map(|i| i.as_f64()).collect())
+        }
+        Value::Sequence(items) if items.iter().all(|i| i.is_string()) => {
+            ParameterValue::StringArray(items.iter().filter_map(|i| i.as_str().map(String::from)).collect())
+        }
+        _ => return None,
+    })
+}
+
+/// A ROS parameter value as YAML.
+pub fn from_parameter_value(p: &ParameterValue) -> Value {
+    match p {
+        ParameterValue::NotSet => Value::Null,
+        ParameterValue::Boolean(b) => Value::Bool(*b),
+        ParameterValue::Integer(i) => Value::Number((*i).into()),
+        ParameterValue::Double(d) => Value::Number((*d).into()),
+        ParameterValue::String(s) => Value::String(s.clone()),
+        ParameterValue::DoubleArray(v) => Value::Sequence(v.iter().map(|d| Value::Number((*d).into())).collect()),
+        ParameterValue::IntegerArray(v) => Value::Sequence(v.iter().map(|d| Value::Number((*d).into())).collect()),
+        ParameterValue::BooleanArray(v) => Value::Sequence(v.iter().map(|d| Value::Bool(*d)).collect()),
+        ParameterValue::StringArray(v) => Value::Sequence(v.iter().map(|d| Value::String(d.clone())).collect()),
+        ParameterValue::ByteArray(v) => Value::Sequence(v.iter().map(|d| Value::Number((*d).into())).collect()),
+    }
+}
+
+/// Loads a node's parameters: defaults, then params files, then `-p` overrides.
+pub fn load<P: NodeParams>(
+    files: &[std::path::PathBuf],
+    overrides: &[(String, String)],
+    fq_node: &str,
+    node: &str,
+) -> Result<(P, Flat), ParamError> {
+    let mut flat = defaults::<P>();
+    for path in files {
+        let text = std::fs::read_to_string(path).map_err(|e| ParamError::File {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        let origin = format!(" (in {})", path.display());
+        for entry in params_file_entries(&text, path, fq_node, node)? {
+            for (k, v) in entry {
+                if k == "use_sim_time" {
+                    continue; // ros2-client's own parameter
+                }
+                overlay(&mut flat, &k, v, &origin)?;
+            }
+        }
+    }
+    for (k, raw) in overrides {
+        if k == "use_sim_time" {
+            continue;
+        }
+        let v: Value = serde_yaml::from_str(raw).unwrap_or(Value::String(raw.clone()));
+        let mut leaves = Flat::new();
+        flatten(k, &v, &mut leaves);
+        for (lk, lv) in leaves {
+            overlay(&mut flat, &lk, lv, " (from -p)")?;
+        }
+    }
+    let p = build::<P>(&flat)?;
+    Ok((p, flat))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde::Deserialize;
+
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields, default)]
+    struct Inner {
+        kp: f64,
+        name: String,
+    }
+    #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields, default)]
+    struct P {
+        rate: f64,
+        lockstep: bool,
+        pi: Inner,
+    }
+    impl Default for Inner {
+        fn default() -> Self {
+            Self { kp: 1.0, name: "x".into() }
+        }
+    }
+    impl Default for P {
+        fn default() -> Self {
+            Self { rate: 250.0, lockstep: false, pi: Inner::default() }
+        }
+    }
+    impl NodeParams for P {
+        fn validate(&self) -> Result<(), String> {
+            if self.rate > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("parameter `rate` = {} must be > 0", self.rate))
+            }
+        }
+    }
+
+    #[test]
+    fn files_wildcards_and_overrides() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("p.yaml");
+        std::fs::write(
+            &f,
+            "/**:\n  ros__parameters:\n    rate: 100.0\n    use_sim_time: true\nother:\n  ros__parameters:\n    rate: 1.0\n/pe_arm/plant:\n  ros__parameters:\n    pi:\n      kp: 3.5\n",
+        )
+        .unwrap();
+        let (p, flat) = load::<P>(&[f.clone()], &[("lockstep".into(), "true".into())], "/pe_arm/plant", "plant").unwrap();
+        assert_eq!(p, P { rate: 100.0, lockstep: true, pi: Inner { kp: 3.5, name: "x".into() } });
+        assert_eq!(flat["pi.kp"], Value::from(3.5));
+        // Unknown key, naming it and the file.
+        std::fs::write(&f, "plant:\n  ros__parameters:\n    pi:\n      kq: 1.0\n").unwrap();
+        let e = load::<P>(&[f.clone()], &[], "/pe_arm/plant", "plant").unwrap_err().to_string();
+        assert!(e.contains("pi.kq") && e.contains("p.yaml"), "{e}");
+        // Out of range.
+        let e = load::<P>(&[], &[("rate".into(), "-1".into())], "/n", "n").unwrap_err().to_string();
+        assert!(e.contains("rate") && e.contains("-1"), "{e}");
+        // A wrong type names the field.
+        let e = load::<P>(&[], &[("lockstep".into(), "maybe".into())], "/n", "n").unwrap_err().to_string();
+        assert!(e.contains("lockstep"), "{e}");
+    }
+
+    #[test]
+    fn parameter_values_round_trip() {
+        for v in [Value::from(1.5), Value::from(true), Value::from("s"), Value::from(3)] {
+            let p = to_parameter_value(&v).unwrap();
+            assert_eq!(from_parameter_value(&p), v);
+        }
+    }
+}

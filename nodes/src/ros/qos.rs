@@ -1,0 +1,34 @@
+//! The QoS profiles of the suite's topics (all of them matchable by `ros2 bag record` and by
+//! a default ROS 2 subscriber).
+
+use ros2_client::qos::{Durability, History, QosProfile, Reliability, WhenFull};
+use std::time::Duration;
+
+/// Reliable, volatile, keep last `depth`: states and commands (the ROS 2 default profile).
+pub fn reliable(depth: usize) -> QosProfile {
+    QosProfile::publisher_default()
+        .reliability(Reliability::Reliable {
+            when_full: WhenFull::Wait(Duration::from_millis(20)),
+        })
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth })
+}
+
+/// Reliable, transient local, keep last 1: the planned trajectory, so a late controller still
+/// gets the latest plan.
+pub fn latched() -> QosProfile {
+    reliable(1).durability(Durability::TransientLocal)
+}
+
+/// Services: reliable, volatile, keep last 10 (rmw's service default).
+pub fn services() -> QosProfile {
+    reliable(10)
+}
+
+/// `/clock`: best effort, keep last 1, as rclcpp subscribes to it.
+pub fn clock() -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability(Reliability::BestEffort)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 1 })
+}

@@ -1,0 +1,268 @@
+//! One call that turns argv, the environment and the parameter files into a running ROS 2
+//! node: context (domain, loopback-only), node (name, namespace, remaps), declared and
+//! validated parameters (settable at run time), rosout logging.
+
+use super::args::RosArgs;
+use super::env::RosEnv;
+use super::names::NameResolver;
+use super::params::{self, Flat, NodeParams};
+use super::qos;
+use ros2_client::log::LogLevel;
+use ros2_client::rosout::{NodeLoggingHandle, RosoutRaw};
+use ros2_client::{
+    Context, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue, Publisher,
+    ServiceMapping, Subscription,
+};
+use serde::{de::DeserializeOwned, Serialize};
+use std::sync::{Arc, Mutex, RwLock};
+
+/// A node's logger: rosout and stderr, filtered by `--log-level`.
+#[derive(Clone)]
+pub struct Logger {
+    handle: Arc<NodeLoggingHandle>,
+    name: String,
+    min: LogLevel,
+    stdout: bool,
+}
+
+impl Logger {
+    pub fn log(&self, level: LogLevel, msg: &str) {
+        if (level as u8) < (self.min as u8) {
+            return;
+        }
+        if self.stdout {
+            let tag = match level {
+                LogLevel::Debug => "DEBUG",
+                LogLevel::Info => "INFO",
+                LogLevel::Warn => "WARN",
+                LogLevel::Error => "ERROR",
+                LogLevel::Fatal => "FATAL",
+            };
+            eprintln!("[{tag}] [{}]: {msg}", self.name);
+        }
+        self.handle.rosout_raw(
+            ros2_client::builtin_interfaces::Time::now(),
+            level,
+            self.handle.base_name(),
+            msg,
+            file!(),
+            "<unknown_func>",
+            line!(),
+        );
+    }
+    pub fn info(&self, msg: &str) {
+        self.log(LogLevel::Info, msg)
+    }
+    pub fn warn(&self, msg: &str) {
+        self.log(LogLevel::Warn, msg)
+    }
+    pub fn error(&self, msg: &str) {
+        self.log(LogLevel::Error, msg)
+    }
+    pub fn debug(&self, msg: &str) {
+        self.log(LogLevel::Debug, msg)
+    }
+}
+
+/// A running node with its typed parameters.
+pub struct RosNode<P: NodeParams> {
+    pub node: Node,
+    pub names: NameResolver,
+    pub env: RosEnv,
+    /// The current parameters (replaced when `ros2 param set` succeeds).
+    pub params: Arc<RwLock<P>>,
+    pub logger: Logger,
+    _context: Context,
+}
+
+fn level_of(s: Option<&str>) -> LogLevel {
+    match s {
+        Some("debug") => LogLevel::Debug,
+        Some("warn") => LogLevel::Warn,
+        Some("error") => LogLevel::Error,
+        Some("fatal") => LogLevel::Fatal,
+        _ => LogLevel::Info,
+    }
+}
+
+impl<P: NodeParams> RosNode<P> {
+    /// Starts the node from the process's argv and environment. Errors are one line naming
+    /// the bad argument, variable, file or parameter.
+    pub fn start(default_node: &str, default_namespace: &str) -> Result<Self, String> {
+        let args = RosArgs::parse(std::env::args().skip(1)).map_err(|e| e.to_string())?;
+        if let Some(extra) = args.other.first() {
+            return Err(format!(
+                "unexpected argument `{extra}` (ROS arguments go after --ros-args)"
+            ));
+        }
+        Self::start_with(default_node, default_namespace, &args)
+    }
+
+    /// Starts the node from parsed arguments.
+    pub fn start_with(default_node: &str, default_namespace: &str, args: &RosArgs) -> Result<Self, String> {
+        let names = NameResolver::new(default_node, default_namespace, args).map_err(|e| e.to_string())?;
+        let env = RosEnv::from_env().map_err(|e| e.to_string())?;
+        let overrides: Vec<(String, String)> = args
+            .params_for(&names.node)
+            .map(|p| (p.name.clone(), p.value.clone()))
+            .collect();
+        let fqn = names.fully_qualified_node();
+        let (initial, flat): (P, Flat) =
+            params::load(&args.params_files, &overrides, &fqn, &names.node).map_err(|e| e.to_string())?;
+        let use_sim_time = overrides
+            .iter()
+            .find(|(k, _)| k == "use_sim_time")
+            .map(|(_, v)| v.trim() == "true" || v.trim() == "True")
+            .unwrap_or(false);
+
+        let shared = Arc::new(RwLock::new(initial));
+        let flat = Arc::new(Mutex::new(flat));
+        let mut options = NodeOptions::new()
+            .enable_rosout(args.rosout_logs)
+            .declare_parameter("use_sim_time", ParameterValue::Boolean(use_sim_time));
+        for (k, v) in flat.lock().expect("fresh mutex").iter() {
+            if let Some(pv) = params::to_parameter_value(v) {
+                options = options.declare_parameter(k, pv);
+            }
+        }
+        let candidate = |flat: &Mutex<Flat>, name: &str, value: &ParameterValue| -> Result<(Flat, P), String> {
+            let mut f = flat.lock().map_err(|_| "parameter store poisoned".to_string())?.clone();
+            if !f.contains_key(name) {
+                return Err(format!("unknown parameter `{name}`"));
+            }
+            f.insert(name.to_string(), params::from_parameter_value(value));
+            let p = params::build::<P>(&f).map_err(|e| e.to_string())?;
+            Ok((f, p))
+        };
+        let vflat = Arc::clone(&flat);
+        let options = options.parameter_validator(Box::new(move |name, value| {
+            candidate(&vflat, name, value).map(|_| ())
+        }));
+        let (sflat, sparams) = (Arc::clone(&flat), Arc::clone(&shared));
+        let options = options.parameter_set_action(Box::new(move |name, value| {
+            let (f, p) = candidate(&sflat, name, value)?;
+            *sflat.lock().map_err(|_| "parameter store poisoned".to_string())? = f;
+            *sparams.write().map_err(|_| "parameters poisoned".to_string())? = p;
+            Ok(())
+        }));
+
+        let context = env.context()?;
+        let node_name = NodeName::new(&names.namespace, &names.node).map_err(|e| format!("node name: {e:?}"))?;
+        let node = context
+            .new_node(node_name, options)
+            .map_err(|e| format!("cannot create node {fqn}: {e:?}"))?;
+        let logger = Logger {
+            handle: Arc::new(node.logging_handle()),
+            name: fqn,
+            min: level_of(args.log_level.as_deref()),
+            stdout: args.stdout_logs,
+        };
+        Ok(Self {
+            node,
+            names,
+            env,
+            params: shared,
+            logger,
+            _context: context,
+        })
+    }
+
+    /// A snapshot of the current parameters.
+    pub fn params(&self) -> P {
+        self.params.read().map(|p| p.clone()).unwrap_or_default()
+    }
+
+    fn name(&self, name: &str) -> Result<Name, String> {
+        let abs = self.names.resolve(name).map_err(|e| e.to_string())?;
+        Name::parse(&abs).map_err(|e| format!("name {abs}: {e:?}"))
+    }
+
+    /// A publisher on `name` (resolved and remapped) of type `M`.
+    pub fn publisher<M: Serialize + pe_hybrid_msgs::RosType>(
+        &mut self,
+        name: &str,
+        qos: ros2_client::QosProfile,
+    ) -> Result<Publisher<M>, String> {
+        let n = self.name(name)?;
+        let topic = self
+            .node
+            .create_topic(&n, M::type_name(), &qos)
+            .map_err(|e| format!("topic {n}: {e:?}"))?;
+        self.node
+            .create_publisher(&topic, Some(qos))
+            .map_err(|e| format!("publisher {n}: {e:?}"))
+    }
+
+    /// A subscription on `name` of type `M`.
+    pub fn subscription<M: DeserializeOwned + pe_hybrid_msgs::RosType + 'static>(
+        &mut self,
+        name: &str,
+        qos: ros2_client::QosProfile,
+    ) -> Result<Subscription<M>, String> {
+        let n = self.name(name)?;
+        let topic = self
+            .node
+            .create_topic(&n, M::type_name(), &qos)
+            .map_err(|e| format!("topic {n}: {e:?}"))?;
+        self.node
+            .create_subscription(&topic, Some(qos))
+            .map_err(|e| format!("subscription {n}: {e:?}"))
+    }
+
+    /// A service server on `name`.
+    pub fn server<Req, Resp>(
+        &mut self,
+        name: &str,
+        service_type: &ros2_client::ServiceTypeName,
+    ) -> Result<ros2_client::Server<Req, Resp>, String>
+    where
+        Req: ros2_client::Message + Clone + 'static,
+        Resp: ros2_client::Message + 'static,
+    {
+        let n = self.name(name)?;
+        let mapping = self.env.service_mapping();
+        self.node
+            .create_server::<Req, Resp>(mapping, &n, service_type, qos::services(), qos::services())
+            .map_err(|e| format!("service {n}: {e:?}"))
+    }
+
+    /// A service client on `name`.
+    pub fn client<Req, Resp>(
+        &mut self,
+        name: &str,
+        service_type: &ros2_client::ServiceTypeName,
+    ) -> Result<ros2_client::Client<Req, Resp>, String>
+    where
+        Req: ros2_client::Message + Clone + 'static,
+        Resp: ros2_client::Message + 'static,
+    {
+        let n = self.name(name)?;
+        let mapping: ServiceMapping = self.env.service_mapping();
+        self.node
+            .create_client::<Req, Resp>(mapping, &n, service_type, qos::services(), qos::services())
+            .map_err(|e| format!("service client {n}: {e:?}"))
+    }
+
+    /// Starts the spinner (parameter services, graph) on the tokio runtime.
+    pub fn spin(&mut self) -> Result<(), String> {
+        let spinner = self.node.spinner().map_err(|e| format!("spinner: {e:?}"))?;
+        let logger = self.logger.clone();
+        tokio::spawn(async move {
+            if let Err(e) = spinner.spin().await {
+                logger.error(&format!("spinner stopped: {e:?}"));
+            }
+        });
+        Ok(())
+    }
+
+    /// The `/diagnostics` reporter of this node.
+    pub fn diagnostics(&mut self) -> Result<super::diagnostics::Diagnostics, String> {
+        let p = self.publisher::<pe_hybrid_msgs::DiagnosticArray>("/diagnostics", qos::reliable(10))?;
+        Ok(super::diagnostics::Diagnostics::new(p, &self.names.fully_qualified_node()))
+    }
+}
+
+/// The type name of `M` (for topics created by hand).
+pub fn type_name<M: pe_hybrid_msgs::RosType>() -> MessageTypeName {
+    M::type_name()
+}

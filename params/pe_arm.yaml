@@ -1,0 +1,55 @@
+# ROS 2 parameters of the pe_hybrid suite (pass with --params-file). Every key is optional:
+# the defaults are the ones shown. The model itself (MODEL.md section 2) is under `model:`
+# in each node; /** gives them all the same one.
+/**:
+  ros__parameters:
+    use_sim_time: true
+/pe_arm/planner:
+  ros__parameters:
+    swing_preset: paper-deg
+    swing_up_preset: paper-swing-up
+    max_duration: 30.0      # [s]
+    execute_lead: 0.2       # execution starts this long after the latest joint state [s]
+    state_timeout: 1.0      # [s]
+/pe_arm/pam_converter:
+  ros__parameters:
+    period: 0.004           # [s]
+    stale_periods: 3
+    pi:
+      kp: 0.001             # [MPa per N m]
+      ki: 0.004             # [MPa per N m s]
+      integral_limit: 0.05  # [MPa]
+/pe_arm/motor_stabilizer:
+  ros__parameters:
+    period: 0.004
+    stale_periods: 3
+    motor:
+      motor_limit: 300.0    # [N m]
+      lqr_enabled: true
+      lqr_capture_angle: 0.3 # [rad]
+      lqr:
+        q_angle: 100.0
+        q_velocity: 10.0
+        r_motor: 1.0
+/pe_arm/plant_bridge:
+  ros__parameters:
+    mode: sim
+    rate: 250.0             # [Hz]
+    lockstep: false
+    lockstep_timeout: 0.2   # [s]
+    command_timeout_periods: 3
+    publish_clock: true
+    safe_together: true
+    joint_name: knee
+    sim:
+      substeps: 4
+      motor_limit: 300.0
+      initial_angle: 0.0
+      initial_velocity: 0.0
+      initial_pressure: 0.0
+      noise:
+        angle_std: 0.0
+        velocity_std: 0.0
+        pressure_std: 0.0
+        force_std: 0.0
+        seed: 1
