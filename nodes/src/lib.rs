@@ -4,6 +4,7 @@
 //! - [`ros`]: the ROS plumbing every node shares.
 
 pub mod convert;
+pub mod launch;
 pub mod nodes;
 pub mod report;
 pub mod ros;

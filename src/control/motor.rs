@@ -99,6 +99,12 @@ impl MotorController {
         self.output(0.0, 0.0, MotorMode::Safe)
     }
 
+    /// A safe command while the inputs are missing, keeping the state: if they come back
+    /// with the arm still near the top, the LQR resumes holding it.
+    pub fn safe_while_blind(&self) -> MotorOutput {
+        self.output(0.0, 0.0, MotorMode::Safe)
+    }
+
     /// One control period at measured state `x` (theta, theta_dot, measured PAM torque), with
     /// the plan's current step, or `None` when no plan step holds now.
     pub fn next(&mut self, x: &State, step: Option<&PlanStep>) -> MotorOutput {

@@ -94,6 +94,8 @@ struct Outcome {
     final_theta_dot: f64,
     hold_seconds: f64,
     hold_max_abs_error: f64,
+    /// The last reference angle (the swing-up's target).
+    target: f64,
 }
 
 async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
@@ -199,6 +201,7 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
     let end = start + traj.len() as f64 * traj.dt;
     let hold = cli.hold.unwrap_or(if is_swing_up { 2.0 } else { 0.0 });
     let target = traj.theta_ref.last().copied().unwrap_or(0.0);
+    out.target = target;
     let mut sum2 = 0.0;
     loop {
         tokio::select! {
@@ -256,6 +259,7 @@ fn main() -> std::process::ExitCode {
         }
     };
     let json = cli.json;
+    let swing_up = matches!(cli.task, Task::SwingUp { .. });
     run_main(move || async move {
         let out = run(cli, ros).await?;
         if json {
@@ -264,11 +268,15 @@ fn main() -> std::process::ExitCode {
             println!("planner refused: {}", out.message);
         } else {
             println!("{}", out.message);
-            if out.executed {
+            if out.executed && !swing_up {
                 println!(
-                    "executed plan {}: {} samples, closed-loop RMS tracking error {:.4} rad (max {:.4}), pressure commands in [{:.3}, {:.3}] MPa, final state [{:.4} rad, {:.4} rad/s]{}",
+                    "executed plan {}: {} samples, closed-loop RMS tracking error {:.4} rad (max {:.4}), pressure commands in [{:.3}, {:.3}] MPa, final state [{:.4} rad, {:.4} rad/s]",
                     out.plan_id, out.samples, out.rms_error, out.max_abs_error, out.pressure_min, out.pressure_max, out.final_theta, out.final_theta_dot,
-                    if out.hold_seconds > 0.0 { format!("; held {:.1} s within {:.4} rad of the target", out.hold_seconds, out.hold_max_abs_error) } else { String::new() }
+                );
+            } else if out.executed {
+                println!(
+                    "executed plan {}: {} samples, final state [{:.4} rad, {:.4} rad/s] ({:+.4} rad from the target), pressure commands in [{:.3}, {:.3}] MPa; then held {:.1} s within {:.4} rad of the target",
+                    out.plan_id, out.samples, out.final_theta, out.final_theta_dot, out.final_theta - out.target, out.pressure_min, out.pressure_max, out.hold_seconds, out.hold_max_abs_error
                 );
             }
         }

@@ -95,7 +95,7 @@ impl ControlLaw for MotorLaw {
     }
 
     fn safe(&mut self, header: Header) -> MotorCommand {
-        let out = self.controller.safe();
+        let out = self.controller.safe_while_blind();
         MotorCommand { header, plan_id: 0, torque: out.torque, feedforward: 0.0, feedback: 0.0, mode: MotorCommand::MODE_SAFE, saturated: false }
     }
 }

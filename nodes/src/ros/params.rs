@@ -101,6 +101,36 @@ pub fn overlay(flat: &mut Flat, key: &str, value: Value, origin: &str) -> Result
             origin: origin.to_string(),
         });
     }
+    let old = &flat[key];
+    let same_kind = match (old, &value) {
+        (Value::Null, _) => true, // an optional value
+        (_, Value::Null) => old.is_null(),
+        (Value::Bool(_), Value::Bool(_)) => true,
+        (Value::Number(o), Value::Number(n)) => o.is_f64() || n.is_i64() || n.is_u64(),
+        (Value::String(_), Value::String(_)) => true,
+        (Value::Sequence(_), Value::Sequence(_)) => true,
+        _ => false,
+    };
+    if !same_kind {
+        let kind = |v: &Value| match v {
+            Value::Bool(_) => "a boolean",
+            Value::Number(n) if n.is_f64() => "a number",
+            Value::Number(_) => "an integer",
+            Value::String(_) => "a string",
+            Value::Sequence(_) => "a list",
+            _ => "a value of another type",
+        };
+        return Err(ParamError::BadValue {
+            key: key.to_string(),
+            origin: origin.to_string(),
+            message: format!(
+                "{} is {}, expected {}",
+                serde_yaml::to_string(&value).unwrap_or_default().trim(),
+                kind(&value),
+                kind(old)
+            ),
+        });
+    }
     flat.insert(key.to_string(), value);
     Ok(())
 }

@@ -127,10 +127,7 @@ impl<P: NodeParams> RosNode<P> {
         }
         let candidate = |flat: &Mutex<Flat>, name: &str, value: &ParameterValue| -> Result<(Flat, P), String> {
             let mut f = flat.lock().map_err(|_| "parameter store poisoned".to_string())?.clone();
-            if !f.contains_key(name) {
-                return Err(format!("unknown parameter `{name}`"));
-            }
-            f.insert(name.to_string(), params::from_parameter_value(value));
+            params::overlay(&mut f, name, params::from_parameter_value(value), "").map_err(|e| e.to_string())?;
             let p = params::build::<P>(&f).map_err(|e| e.to_string())?;
             Ok((f, p))
         };

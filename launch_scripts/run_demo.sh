@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# The main job: the whole suite on the simulated arm. Builds it, brings the four nodes up with
+# pe_launch (lockstep simulation), asks the planner for the 2 Hz swing through its service,
+# executes it and prints the closed-loop tracking result; then the same for the swing-up.
+#   launch_scripts/run_demo.sh            (LOCKSTEP=false for real time)
+# DDS stays on loopback: inside a private network namespace when one can be made, and with
+# ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST in any case.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if [ -z "${PE_HYBRID_NETNS:-}" ] && unshare --net --map-root-user true 2>/dev/null; then
+  userns=(--map-root-user); [ "$(id -u)" -eq 0 ] && userns=()
+  exec env PE_HYBRID_NETNS=1 unshare --net "${userns[@]}" -- bash -c 'ip link set lo up && exec "$0" "$@"' "$0" "$@"
+fi
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_LOCALHOST_ONLY=1
+launch_scripts/setup_debian.sh
+cargo build --release -q -p pe_hybrid_nodes
+B=target/release
+mkdir -p out/demo
+echo "== bringing the suite up (log: out/demo/launch.log)"
+$B/pe_launch launch_scripts/pe_arm.launch.yaml lockstep:="${LOCKSTEP:-true}" > out/demo/launch.log 2>&1 &
+launcher=$!
+trap 'kill -INT $launcher 2>/dev/null; wait $launcher 2>/dev/null || true' EXIT
+echo "== 2 Hz swing (preset paper-deg)"
+$B/pe_request swing --freq 2 --timeout 120
+echo "== swing-up (preset paper-swing-up), then 2 s held by the LQR"
+$B/pe_request swing-up --timeout 120
