@@ -7,17 +7,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-# --- what the tests need -------------------------------------------------------------
-need=()
-for pkg in pkg-config libfontconfig1-dev fonts-dejavu-core iproute2 util-linux; do
-  dpkg -s "$pkg" >/dev/null 2>&1 || need+=("$pkg")
-done
-if ((${#need[@]})); then
-  echo "== installing Debian packages: ${need[*]}"
-  sudo_=""; [ "$(id -u)" -eq 0 ] || sudo_="sudo"
-  $sudo_ apt-get update -q && $sudo_ apt-get install -y -q --no-install-recommends "${need[@]}"
-fi
-command -v cargo >/dev/null || { echo "error: cargo not found: install Rust (https://rustup.rs) first" >&2; exit 1; }
+# --- what the tests need: Debian packages, and a venv with the independent DDS peer --------
+launch_scripts/setup_debian.sh --python
 
 # --- loopback-only sandbox -------------------------------------------------------------
 # Every test runs as `isolated CMD...`: a new network namespace with only `lo` up.
@@ -34,12 +25,17 @@ echo "== cargo clippy"
 cargo clippy --workspace --all-targets -q -- -D warnings
 echo "== build"
 cargo build --workspace --all-targets -q
-echo "== tests (network namespace with loopback only)"
+echo "== tests, DDS ones included (network namespace with loopback only)"
 log=$(mktemp)
 status=0
-if ! isolated cargo test --workspace -q 2>&1 | tee "$log"; then status=1; fi
+if ! isolated cargo test --workspace -q -- --include-ignored 2>&1 | tee "$log"; then status=1; fi
+if [ -x tests/interop/run_interop.sh ]; then
+  echo "== interoperability with Cyclone DDS (Python peer)"
+  cargo build --release -q -p pe_hybrid_nodes
+  if ! isolated tests/interop/run_interop.sh target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
+fi
 # One closing line over every test binary.
-awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+awk '/^test result:|^interop:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      END { printf "tests: %d passed, %d failed\n", p, f }' "$log"
 rm -f "$log"
 exit "$status"

@@ -105,8 +105,9 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
         .client::<PlanTrajectoryRequest, PlanTrajectoryResponse>("planner/plan", &plan_trajectory_service_type())
         .map_err(cfg)?;
     let traj_sub = rn.subscription::<HybridTrajectory>("planner/trajectory", qos::latched()).map_err(cfg)?;
-    let js_sub = rn.subscription::<JointState>("joint_states", qos::reliable(10)).map_err(cfg)?;
-    let p_sub = rn.subscription::<PressureCommand>("pam/pressure_command", qos::reliable(10)).map_err(cfg)?;
+    // Deep queues: a lockstep run streams faster than real time and every sample counts.
+    let js_sub = rn.subscription::<JointState>("joint_states", qos::reliable(10_000)).map_err(cfg)?;
+    let p_sub = rn.subscription::<PressureCommand>("pam/pressure_command", qos::reliable(10_000)).map_err(cfg)?;
     rn.spin().map_err(cfg)?;
     let (task, is_swing_up) = match &cli.task {
         Task::Swing { .. } => ("swing", false),

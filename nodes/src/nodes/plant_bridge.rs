@@ -143,6 +143,7 @@ pub async fn run() -> Result<(), NodeError> {
 
     let (mut pressure, mut motor): (Option<Latest>, Option<Latest>) = (None, None);
     let mut rejected: u64 = 0;
+    let mut lockstep_timeouts: u64 = 0;
     let mut last_problem = String::new();
     let mut step: i64 = 0;
     let reg = (params.model.pam.regulator_min, params.model.pam.regulator_max);
@@ -175,6 +176,7 @@ pub async fn run() -> Result<(), NodeError> {
         }
 
         // Gather commands until this step's arrive (lockstep) or the next tick (real time).
+        let mut timed_out = false;
         let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(params.lockstep_timeout);
         loop {
             let have_both = pressure.is_some_and(|c| c.step == step) && motor.is_some_and(|c| c.step == step);
@@ -183,7 +185,10 @@ pub async fn run() -> Result<(), NodeError> {
             }
             tokio::select! {
                 _ = &mut shutdown => break 'run,
-                _ = tokio::time::sleep_until(deadline), if params.lockstep => break,
+                _ = tokio::time::sleep_until(deadline), if params.lockstep => {
+                    timed_out = true;
+                    break;
+                }
                 _ = ticker.tick(), if !params.lockstep => break,
                 Some(Ok((c, _))) = pcmds.next() => {
                     let ok = c.pressure.is_finite() && c.pressure >= reg.0 - 1e-9 && c.pressure <= reg.1 + 1e-9;
@@ -208,6 +213,9 @@ pub async fn run() -> Result<(), NodeError> {
             }
         }
 
+        if timed_out {
+            lockstep_timeouts += 1;
+        }
         // Stale commands are not applied: that actuator goes safe.
         let timeout = params.command_timeout_periods as i64;
         let fresh = |c: Option<Latest>| c.filter(|c| step - c.step < timeout && c.step <= step);
@@ -234,6 +242,7 @@ pub async fn run() -> Result<(), NodeError> {
             ("time", format!("{t:.3}")),
             ("theta", format!("{:.4}", m.theta)),
             ("rejected_commands", rejected.to_string()),
+            ("lockstep_timeouts", lockstep_timeouts.to_string()),
         ], t);
         last_problem.clear();
         if let Err(e) = plant.write(&cmd) {

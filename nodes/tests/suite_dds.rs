@@ -1,0 +1,216 @@
+//! The node suite over DDS, end to end. Every DDS participant here must stay on loopback:
+//! these tests are ignored by a plain `cargo test` and run by `tests/run_all.sh`, which puts
+//! the test process (and so every node it starts) in a private network namespace with only
+//! `lo`; each node is also told ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, and each test uses
+//! its own ROS_DOMAIN_ID.
+
+use serde_json::Value;
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+fn params(file: &str) -> String {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../params").join(file).display().to_string()
+}
+
+fn command(exe: &str, domain: u16) -> Command {
+    let mut c = Command::new(exe);
+    c.env("ROS_DOMAIN_ID", domain.to_string())
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .env("ROS_LOCALHOST_ONLY", "1")
+        .env_remove("RMW_IMPLEMENTATION");
+    c
+}
+
+/// The four nodes, killed when dropped.
+struct Suite {
+    domain: u16,
+    lockstep: bool,
+    children: Vec<(String, Child)>,
+}
+
+impl Suite {
+    fn exe(name: &str) -> &'static str {
+        match name {
+            "planner" => env!("CARGO_BIN_EXE_planner"),
+            "plant_bridge" => env!("CARGO_BIN_EXE_plant_bridge"),
+            "pam_converter" => env!("CARGO_BIN_EXE_pam_converter"),
+            "motor_stabilizer" => env!("CARGO_BIN_EXE_motor_stabilizer"),
+            other => panic!("no node {other}"),
+        }
+    }
+
+    fn start(domain: u16, lockstep: bool, nodes: &[&str]) -> Self {
+        let mut s = Suite { domain, lockstep, children: vec![] };
+        for n in nodes {
+            s.spawn(n);
+        }
+        s
+    }
+
+    fn spawn(&mut self, name: &str) {
+        let mut c = command(Self::exe(name), self.domain);
+        c.arg("--ros-args").arg("--params-file").arg(params("pe_arm.yaml"));
+        if self.lockstep {
+            c.arg("--params-file").arg(params("pe_arm_lockstep.yaml"));
+        }
+        let child = c.stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("node starts");
+        self.children.push((name.to_string(), child));
+    }
+
+    fn kill(&mut self, name: &str) {
+        let i = self.children.iter().position(|(n, _)| n == name).expect("running");
+        let (_, mut child) = self.children.remove(i);
+        child.kill().unwrap();
+        child.wait().unwrap();
+    }
+}
+
+impl Drop for Suite {
+    fn drop(&mut self) {
+        for (_, c) in &mut self.children {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Runs pe_request and parses its JSON line.
+fn request(domain: u16, args: &[&str]) -> Value {
+    let out = command(env!("CARGO_BIN_EXE_pe_request"), domain)
+        .args(args)
+        .args(["--json", "--timeout", "90"])
+        .output()
+        .expect("pe_request runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let line = stdout.lines().last().unwrap_or_else(|| {
+        panic!("pe_request {args:?} printed nothing; stderr: {}", String::from_utf8_lossy(&out.stderr))
+    });
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("{e}: {line}"))
+}
+
+#[test]
+#[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
+fn lockstep_swing_tracks_and_swing_up_is_held_at_the_top() {
+    let _suite = Suite::start(31, true, &["plant_bridge", "pam_converter", "motor_stabilizer", "planner"]);
+    let r = request(31, &["swing", "--freq", "2"]);
+    assert_eq!(r["success"], true, "{r}");
+    assert_eq!(r["samples"], 2500, "{r}");
+    let rms = r["rms_error"].as_f64().unwrap();
+    assert!(rms < 0.05, "closed-loop RMS tracking error {rms} rad");
+    let (pmin, pmax) = (r["pressure_min"].as_f64().unwrap(), r["pressure_max"].as_f64().unwrap());
+    assert!(pmin >= 0.0 && pmax <= 0.6, "pressure commands outside the regulator range: [{pmin}, {pmax}]");
+    assert_eq!(r["pressure_commands"], 2500, "{r}");
+
+    let r = request(31, &["swing-up"]);
+    assert_eq!(r["success"], true, "{r}");
+    let theta = r["final_theta"].as_f64().unwrap();
+    assert!((theta - std::f64::consts::PI).abs() < 0.1, "final angle {theta}");
+    assert!(r["hold_seconds"].as_f64().unwrap() >= 1.9, "{r}");
+    let hold = r["hold_max_abs_error"].as_f64().unwrap();
+    assert!(hold < 0.1, "the LQR let the arm drift {hold} rad from the top");
+}
+
+#[test]
+#[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
+fn bad_requests_are_refused_by_field_and_the_planner_keeps_serving() {
+    let _suite = Suite::start(32, false, &["planner"]);
+    for (args, field) in [
+        (vec!["swing", "--freq", "-1"], "frequency"),
+        (vec!["swing", "--freq", "NaN"], "frequency"),
+        (vec!["swing", "--freq", "2", "--duration", "100"], "duration"),
+        (vec!["swing", "--freq", "2", "--preset", "paper-swing-up"], "preset"),
+        (vec!["swing-up", "--target-angle", "inf"], "target_angle"),
+    ] {
+        let mut a = args.clone();
+        a.push("--no-execute");
+        let r = request(32, &a);
+        assert_eq!(r["success"], false, "{args:?}: {r}");
+        assert!(r["message"].as_str().unwrap().contains(field), "{args:?}: {r}");
+    }
+    let r = request(32, &["swing", "--freq", "2", "--no-execute"]);
+    assert_eq!(r["success"], true, "{r}");
+    assert_eq!(r["n_steps"], 2500);
+    // execute without an arm: refused, naming the missing input.
+    let r = request(32, &["swing", "--freq", "2", "--no-settle"]);
+    assert_eq!(r["success"], false, "{r}");
+    assert!(r["message"].as_str().unwrap().contains("joint state"), "{r}");
+}
+
+/// Collects pe_watch's JSON lines in the background.
+fn watch(domain: u16) -> (Child, mpsc::Receiver<Value>) {
+    let mut child = command(env!("CARGO_BIN_EXE_pe_watch"), domain)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if let Ok(v) = serde_json::from_str::<Value>(&line) {
+                let _ = tx.send(v);
+            }
+        }
+    });
+    (child, rx)
+}
+
+fn wait_for(rx: &mpsc::Receiver<Value>, within: Duration, what: &str, pred: impl Fn(&Value) -> bool) -> Value {
+    let end = Instant::now() + within;
+    while let Some(left) = end.checked_duration_since(Instant::now()) {
+        if let Ok(v) = rx.recv_timeout(left) {
+            if pred(&v) {
+                return v;
+            }
+        }
+    }
+    panic!("no diagnostic `{what}` within {within:?}");
+}
+
+#[test]
+#[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
+fn a_killed_controller_makes_the_arm_go_safe_and_the_loop_resumes_after_restart() {
+    let mut suite = Suite::start(33, false, &["plant_bridge", "pam_converter", "motor_stabilizer"]);
+    let (mut watcher, rx) = watch(33);
+    let plant = |v: &Value, msg: &str| v["name"] == "/pe_arm/plant_bridge" && v["message"].as_str().is_some_and(|m| m.contains(msg));
+    wait_for(&rx, Duration::from_secs(20), "plant running", |v| plant(v, "running"));
+    suite.kill("motor_stabilizer");
+    wait_for(&rx, Duration::from_secs(10), "motor commands stale", |v| plant(v, "motor commands stale: PAM vented, motor off"));
+    suite.spawn("motor_stabilizer");
+    wait_for(&rx, Duration::from_secs(20), "plant running again", |v| plant(v, "running"));
+    // And the other way round: the plant goes away, the controllers go safe and say so.
+    suite.kill("plant_bridge");
+    wait_for(&rx, Duration::from_secs(10), "converter blind", |v| {
+        v["name"] == "/pe_arm/pam_converter" && v["message"].as_str().is_some_and(|m| m.contains("no joint state"))
+    });
+    suite.spawn("plant_bridge");
+    wait_for(&rx, Duration::from_secs(20), "plant running after restart", |v| plant(v, "running"));
+    let _ = watcher.kill();
+    let _ = watcher.wait();
+}
+
+#[test]
+fn bad_parameters_stop_a_node_at_start_up_naming_the_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.yaml");
+    std::fs::write(&bad, "/pe_arm/pam_converter:\n  ros__parameters:\n    pi:\n      kq: 1.0\n").unwrap();
+    let cases: Vec<(&str, Vec<String>, &str)> = vec![
+        ("pam_converter", vec!["--params-file".into(), bad.display().to_string()], "pi.kq"),
+        ("planner", vec!["-p".into(), "max_duration:=-5.0".into()], "max_duration"),
+        ("plant_bridge", vec!["-p".into(), "rate:=0.0".into()], "rate"),
+        ("motor_stabilizer", vec!["-p".into(), "motor.motor_limit:=nan".into()], "motor.motor_limit"),
+        ("planner", vec!["-p".into(), "swing_preset:=paper-swing-up".into()], "swing_preset"),
+        ("plant_bridge", vec!["-p".into(), "lockstep:=maybe".into()], "lockstep"),
+    ];
+    for (node, args, key) in cases {
+        // Domain 34: a node that wrongly got as far as DDS would stay on loopback anyway.
+        let out = command(Suite::exe(node), 34).arg("--ros-args").args(&args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{node} {args:?}: {stderr}");
+        assert!(stderr.contains(key), "{node} {args:?}: `{stderr}` does not name {key}");
+        assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    }
+}
