@@ -43,3 +43,4 @@ launch:
     namespace: /pe_arm
     param:
     - {from: "$(find-pkg-share pe_hybrid)/params/pe_arm.yaml"}
+    - {from: "$(var lockstep_params)"}

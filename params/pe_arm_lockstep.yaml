@@ -12,3 +12,8 @@
 /pe_arm/motor_stabilizer:
   ros__parameters:
     stale_periods: 250
+# In lockstep the plant runs faster than real time: give a plan 1 s of plant time to reach
+# the controllers before it starts.
+/pe_arm/planner:
+  ros__parameters:
+    execute_lead: 1.0

@@ -7,7 +7,10 @@
 pub mod pe;
 pub mod standard;
 
-pub use pe::{HybridTrajectory, MotorCommand, PamState, PlanTrajectoryRequest, PlanTrajectoryResponse, PressureCommand};
+pub use pe::{
+    HybridTrajectory, MotorCommand, PamState, PlanTrajectoryRequest, PlanTrajectoryResponse,
+    PressureCommand,
+};
 pub use ros2_client::builtin_interfaces::Time;
 pub use standard::{Clock, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue};
 

@@ -122,7 +122,11 @@ pub struct PlanTrajectoryRequest {
     pub target_angle: f64,
     pub execute: bool,
 }
-ros_type!(PlanTrajectoryRequest, "pe_hybrid_msgs", "PlanTrajectory_Request");
+ros_type!(
+    PlanTrajectoryRequest,
+    "pe_hybrid_msgs",
+    "PlanTrajectory_Request"
+);
 
 /// `pe_hybrid_msgs/srv/PlanTrajectory` response (small and bounded: the trajectory goes out
 /// on the topic).
@@ -136,4 +140,8 @@ pub struct PlanTrajectoryResponse {
     pub solve_time: f64,
     pub n_steps: u32,
 }
-ros_type!(PlanTrajectoryResponse, "pe_hybrid_msgs", "PlanTrajectory_Response");
+ros_type!(
+    PlanTrajectoryResponse,
+    "pe_hybrid_msgs",
+    "PlanTrajectory_Response"
+);

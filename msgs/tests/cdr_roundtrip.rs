@@ -14,7 +14,10 @@ fn roundtrip<T: Serialize + DeserializeOwned + PartialEq + Debug>(v: &T) -> Vec<
 }
 
 fn header() -> Header {
-    Header { stamp: Time::new(12, 345), frame_id: "knee".into() }
+    Header {
+        stamp: Time::new(12, 345),
+        frame_id: "knee".into(),
+    }
 }
 
 #[test]
@@ -27,7 +30,9 @@ fn every_type_round_trips() {
         velocity: vec![-1.25],
         effort: vec![3.0],
     });
-    roundtrip(&Clock { clock: Time::new(1, 2) });
+    roundtrip(&Clock {
+        clock: Time::new(1, 2),
+    });
     roundtrip(&DiagnosticArray {
         header: header(),
         status: vec![DiagnosticStatus {
@@ -35,7 +40,10 @@ fn every_type_round_trips() {
             name: "pam_converter".into(),
             message: "clamped".into(),
             hardware_id: "pe_arm".into(),
-            values: vec![KeyValue { key: "pressure".into(), value: "0.6".into() }],
+            values: vec![KeyValue {
+                key: "pressure".into(),
+                value: "0.6".into(),
+            }],
         }],
     });
     roundtrip(&HybridTrajectory {
@@ -52,20 +60,68 @@ fn every_type_round_trips() {
         theta_dot_ref: vec![0.0, 1.0],
         feedback_gains: (0..12).map(f64::from).collect(),
     });
-    roundtrip(&PamState { header: header(), pressure: 0.3, pressure_command: 0.31, force: 800.0, torque: 20.0, contraction: 0.05 });
-    roundtrip(&PressureCommand { header: header(), plan_id: 3, pressure: 0.3, feedforward: 0.29, correction: 0.01, desired_torque: 20.0, saturated: true });
-    roundtrip(&MotorCommand { header: header(), plan_id: 3, torque: -2.0, feedforward: -1.5, feedback: -0.5, mode: MotorCommand::MODE_LQR, saturated: false });
-    roundtrip(&PlanTrajectoryRequest { task: "swing".into(), preset: "".into(), frequency: 2.0, execute: true, ..Default::default() });
-    roundtrip(&PlanTrajectoryResponse { success: true, message: "ok".into(), plan_id: 9, cost: 1.5, iterations: 8, solve_time: 0.003, n_steps: 2500 });
+    roundtrip(&PamState {
+        header: header(),
+        pressure: 0.3,
+        pressure_command: 0.31,
+        force: 800.0,
+        torque: 20.0,
+        contraction: 0.05,
+    });
+    roundtrip(&PressureCommand {
+        header: header(),
+        plan_id: 3,
+        pressure: 0.3,
+        feedforward: 0.29,
+        correction: 0.01,
+        desired_torque: 20.0,
+        saturated: true,
+    });
+    roundtrip(&MotorCommand {
+        header: header(),
+        plan_id: 3,
+        torque: -2.0,
+        feedforward: -1.5,
+        feedback: -0.5,
+        mode: MotorCommand::MODE_LQR,
+        saturated: false,
+    });
+    roundtrip(&PlanTrajectoryRequest {
+        task: "swing".into(),
+        preset: "".into(),
+        frequency: 2.0,
+        execute: true,
+        ..Default::default()
+    });
+    roundtrip(&PlanTrajectoryResponse {
+        success: true,
+        message: "ok".into(),
+        plan_id: 9,
+        cost: 1.5,
+        iterations: 8,
+        solve_time: 0.003,
+        n_steps: 2500,
+    });
 }
 
 #[test]
 fn layout_follows_ros2_cdr() {
     // Header: int32 sec, uint32 nanosec, then string = u32 length incl. NUL, bytes, NUL.
     let b = roundtrip(&header());
-    assert_eq!(b, [12, 0, 0, 0, 0x59, 1, 0, 0, 5, 0, 0, 0, b'k', b'n', b'e', b'e', 0]);
+    assert_eq!(
+        b,
+        [12, 0, 0, 0, 0x59, 1, 0, 0, 5, 0, 0, 0, b'k', b'n', b'e', b'e', 0]
+    );
     // A float64 after a bool is aligned to 8; a sequence is a u32 count then its elements.
-    let c = roundtrip(&PlanTrajectoryResponse { success: true, message: String::new(), plan_id: 1, cost: 2.0, iterations: 3, solve_time: 4.0, n_steps: 5 });
+    let c = roundtrip(&PlanTrajectoryResponse {
+        success: true,
+        message: String::new(),
+        plan_id: 1,
+        cost: 2.0,
+        iterations: 3,
+        solve_time: 4.0,
+        n_steps: 5,
+    });
     // bool(1) pad(3) strlen=1 (4) '\0'(1) pad(7) u64 plan_id at 16, f64 cost at 24, u32 at 32, pad 4, f64 at 40, u32 at 48
     assert_eq!(c.len(), 52);
     assert_eq!(c[0], 1);
@@ -79,15 +135,22 @@ fn layout_follows_ros2_cdr() {
 
 #[test]
 fn service_type_names_follow_ros2() {
-    assert_eq!(JointState::type_name().dds_msg_type(), "sensor_msgs::msg::dds_::JointState_");
-    assert_eq!(HybridTrajectory::type_name().dds_msg_type(), "pe_hybrid_msgs::msg::dds_::HybridTrajectory_");
+    assert_eq!(
+        JointState::type_name().dds_msg_type(),
+        "sensor_msgs::msg::dds_::JointState_"
+    );
+    assert_eq!(
+        HybridTrajectory::type_name().dds_msg_type(),
+        "pe_hybrid_msgs::msg::dds_::HybridTrajectory_"
+    );
 }
 
 #[test]
 fn msg_files_list_the_rust_fields_in_order() {
     // The .msg files are the source of truth: their field names, in order, are the Rust ones.
     let check = |file: &str, fields: &[&str]| {
-        let text = std::fs::read_to_string(format!("{}/{file}", env!("CARGO_MANIFEST_DIR"))).unwrap();
+        let text =
+            std::fs::read_to_string(format!("{}/{file}", env!("CARGO_MANIFEST_DIR"))).unwrap();
         let names: Vec<&str> = text
             .lines()
             .map(|l| l.split('#').next().unwrap().trim())
@@ -96,9 +159,76 @@ fn msg_files_list_the_rust_fields_in_order() {
             .collect();
         assert_eq!(names, fields, "{file}");
     };
-    check("msg/HybridTrajectory.msg", &["header", "plan_id", "dt", "t", "theta", "theta_dot", "tau_pam", "u_pam", "tau_motor", "theta_ref", "theta_dot_ref", "feedback_gains"]);
-    check("msg/PamState.msg", &["header", "pressure", "pressure_command", "force", "torque", "contraction"]);
-    check("msg/PressureCommand.msg", &["header", "plan_id", "pressure", "feedforward", "correction", "desired_torque", "saturated"]);
-    check("msg/MotorCommand.msg", &["header", "plan_id", "torque", "feedforward", "feedback", "mode", "saturated"]);
-    check("srv/PlanTrajectory.srv", &["task", "preset", "frequency", "amplitude", "offset", "duration", "target_angle", "execute", "success", "message", "plan_id", "cost", "iterations", "solve_time", "n_steps"]);
+    check(
+        "msg/HybridTrajectory.msg",
+        &[
+            "header",
+            "plan_id",
+            "dt",
+            "t",
+            "theta",
+            "theta_dot",
+            "tau_pam",
+            "u_pam",
+            "tau_motor",
+            "theta_ref",
+            "theta_dot_ref",
+            "feedback_gains",
+        ],
+    );
+    check(
+        "msg/PamState.msg",
+        &[
+            "header",
+            "pressure",
+            "pressure_command",
+            "force",
+            "torque",
+            "contraction",
+        ],
+    );
+    check(
+        "msg/PressureCommand.msg",
+        &[
+            "header",
+            "plan_id",
+            "pressure",
+            "feedforward",
+            "correction",
+            "desired_torque",
+            "saturated",
+        ],
+    );
+    check(
+        "msg/MotorCommand.msg",
+        &[
+            "header",
+            "plan_id",
+            "torque",
+            "feedforward",
+            "feedback",
+            "mode",
+            "saturated",
+        ],
+    );
+    check(
+        "srv/PlanTrajectory.srv",
+        &[
+            "task",
+            "preset",
+            "frequency",
+            "amplitude",
+            "offset",
+            "duration",
+            "target_angle",
+            "execute",
+            "success",
+            "message",
+            "plan_id",
+            "cost",
+            "iterations",
+            "solve_time",
+            "n_steps",
+        ],
+    );
 }

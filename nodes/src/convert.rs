@@ -5,7 +5,7 @@ use nalgebra::Matrix2x3;
 use pe_hybrid::control::PlannedTrajectory;
 use pe_hybrid::plan::Plan;
 use pe_hybrid::{Control, State};
-use pe_hybrid_msgs::{HybridTrajectory, Header};
+use pe_hybrid_msgs::{Header, HybridTrajectory};
 
 /// A plan as the trajectory message; `start` = execution start on the plant clock (None:
 /// not to be executed, stamp zero).
@@ -53,7 +53,9 @@ pub fn planned_trajectory(msg: &HybridTrajectory) -> Result<Option<PlannedTrajec
         states: (0..n)
             .map(|k| State::new(msg.theta[k], msg.theta_dot[k], msg.tau_pam[k]))
             .collect(),
-        controls: (0..n).map(|k| Control::new(msg.u_pam[k], msg.tau_motor[k])).collect(),
+        controls: (0..n)
+            .map(|k| Control::new(msg.u_pam[k], msg.tau_motor[k]))
+            .collect(),
         gains: (0..n)
             .map(|k| Matrix2x3::from_row_slice(&g[6 * k..6 * k + 6]))
             .collect(),
@@ -70,7 +72,12 @@ mod tests {
     #[test]
     fn plan_survives_the_message() {
         let p = Preset::builtin("paper-deg").unwrap();
-        let spec = p.to_spec(&Overrides { duration: Some(0.2), ..Default::default() }).unwrap();
+        let spec = p
+            .to_spec(&Overrides {
+                duration: Some(0.2),
+                ..Default::default()
+            })
+            .unwrap();
         let pl = plan(&ModelParams::default(), &spec, &p.solver, |_| {}).unwrap();
         let msg = trajectory_msg(&pl, 5, Some(3.0));
         let back = planned_trajectory(&msg).unwrap().unwrap();
@@ -78,11 +85,15 @@ mod tests {
         assert_eq!(back.start, 3.0);
         assert_eq!(back.gains[7], pl.solution.gains[7]);
         assert_eq!(back.states[9], pl.solution.states[9]);
-        assert!(planned_trajectory(&trajectory_msg(&pl, 5, None)).unwrap().is_none());
+        assert!(planned_trajectory(&trajectory_msg(&pl, 5, None))
+            .unwrap()
+            .is_none());
         let mut bad = msg.clone();
         bad.theta[3] = f64::NAN;
         assert!(planned_trajectory(&bad).unwrap_err().contains("theta[3]"));
         bad.theta.pop();
-        assert!(planned_trajectory(&bad).unwrap_err().contains("theta has 49"));
+        assert!(planned_trajectory(&bad)
+            .unwrap_err()
+            .contains("theta has 49"));
     }
 }

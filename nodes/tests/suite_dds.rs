@@ -12,7 +12,11 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 fn params(file: &str) -> String {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../params").join(file).display().to_string()
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../params")
+        .join(file)
+        .display()
+        .to_string()
 }
 
 fn command(exe: &str, domain: u16) -> Command {
@@ -43,7 +47,11 @@ impl Suite {
     }
 
     fn start(domain: u16, lockstep: bool, nodes: &[&str]) -> Self {
-        let mut s = Suite { domain, lockstep, children: vec![] };
+        let mut s = Suite {
+            domain,
+            lockstep,
+            children: vec![],
+        };
         for n in nodes {
             s.spawn(n);
         }
@@ -52,16 +60,26 @@ impl Suite {
 
     fn spawn(&mut self, name: &str) {
         let mut c = command(Self::exe(name), self.domain);
-        c.arg("--ros-args").arg("--params-file").arg(params("pe_arm.yaml"));
+        c.arg("--ros-args")
+            .arg("--params-file")
+            .arg(params("pe_arm.yaml"));
         if self.lockstep {
             c.arg("--params-file").arg(params("pe_arm_lockstep.yaml"));
         }
-        let child = c.stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("node starts");
+        let child = c
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("node starts");
         self.children.push((name.to_string(), child));
     }
 
     fn kill(&mut self, name: &str) {
-        let i = self.children.iter().position(|(n, _)| n == name).expect("running");
+        let i = self
+            .children
+            .iter()
+            .position(|(n, _)| n == name)
+            .expect("running");
         let (_, mut child) = self.children.remove(i);
         child.kill().unwrap();
         child.wait().unwrap();
@@ -86,7 +104,10 @@ fn request(domain: u16, args: &[&str]) -> Value {
         .expect("pe_request runs");
     let stdout = String::from_utf8_lossy(&out.stdout);
     let line = stdout.lines().last().unwrap_or_else(|| {
-        panic!("pe_request {args:?} printed nothing; stderr: {}", String::from_utf8_lossy(&out.stderr))
+        panic!(
+            "pe_request {args:?} printed nothing; stderr: {}",
+            String::from_utf8_lossy(&out.stderr)
+        )
     });
     serde_json::from_str(line).unwrap_or_else(|e| panic!("{e}: {line}"))
 }
@@ -94,23 +115,44 @@ fn request(domain: u16, args: &[&str]) -> Value {
 #[test]
 #[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
 fn lockstep_swing_tracks_and_swing_up_is_held_at_the_top() {
-    let _suite = Suite::start(31, true, &["plant_bridge", "pam_converter", "motor_stabilizer", "planner"]);
+    let _suite = Suite::start(
+        31,
+        true,
+        &[
+            "plant_bridge",
+            "pam_converter",
+            "motor_stabilizer",
+            "planner",
+        ],
+    );
     let r = request(31, &["swing", "--freq", "2"]);
     assert_eq!(r["success"], true, "{r}");
     assert_eq!(r["samples"], 2500, "{r}");
     let rms = r["rms_error"].as_f64().unwrap();
     assert!(rms < 0.05, "closed-loop RMS tracking error {rms} rad");
-    let (pmin, pmax) = (r["pressure_min"].as_f64().unwrap(), r["pressure_max"].as_f64().unwrap());
-    assert!(pmin >= 0.0 && pmax <= 0.6, "pressure commands outside the regulator range: [{pmin}, {pmax}]");
+    let (pmin, pmax) = (
+        r["pressure_min"].as_f64().unwrap(),
+        r["pressure_max"].as_f64().unwrap(),
+    );
+    assert!(
+        pmin >= 0.0 && pmax <= 0.6,
+        "pressure commands outside the regulator range: [{pmin}, {pmax}]"
+    );
     assert_eq!(r["pressure_commands"], 2500, "{r}");
 
     let r = request(31, &["swing-up"]);
     assert_eq!(r["success"], true, "{r}");
     let theta = r["final_theta"].as_f64().unwrap();
-    assert!((theta - std::f64::consts::PI).abs() < 0.1, "final angle {theta}");
+    assert!(
+        (theta - std::f64::consts::PI).abs() < 0.1,
+        "final angle {theta}"
+    );
     assert!(r["hold_seconds"].as_f64().unwrap() >= 1.9, "{r}");
     let hold = r["hold_max_abs_error"].as_f64().unwrap();
-    assert!(hold < 0.1, "the LQR let the arm drift {hold} rad from the top");
+    assert!(
+        hold < 0.1,
+        "the LQR let the arm drift {hold} rad from the top"
+    );
 }
 
 #[test]
@@ -120,15 +162,24 @@ fn bad_requests_are_refused_by_field_and_the_planner_keeps_serving() {
     for (args, field) in [
         (vec!["swing", "--freq", "-1"], "frequency"),
         (vec!["swing", "--freq", "NaN"], "frequency"),
-        (vec!["swing", "--freq", "2", "--duration", "100"], "duration"),
-        (vec!["swing", "--freq", "2", "--preset", "paper-swing-up"], "preset"),
+        (
+            vec!["swing", "--freq", "2", "--duration", "100"],
+            "duration",
+        ),
+        (
+            vec!["swing", "--freq", "2", "--preset", "paper-swing-up"],
+            "preset",
+        ),
         (vec!["swing-up", "--target-angle", "inf"], "target_angle"),
     ] {
         let mut a = args.clone();
         a.push("--no-execute");
         let r = request(32, &a);
         assert_eq!(r["success"], false, "{args:?}: {r}");
-        assert!(r["message"].as_str().unwrap().contains(field), "{args:?}: {r}");
+        assert!(
+            r["message"].as_str().unwrap().contains(field),
+            "{args:?}: {r}"
+        );
     }
     let r = request(32, &["swing", "--freq", "2", "--no-execute"]);
     assert_eq!(r["success"], true, "{r}");
@@ -136,7 +187,10 @@ fn bad_requests_are_refused_by_field_and_the_planner_keeps_serving() {
     // execute without an arm: refused, naming the missing input.
     let r = request(32, &["swing", "--freq", "2", "--no-settle"]);
     assert_eq!(r["success"], false, "{r}");
-    assert!(r["message"].as_str().unwrap().contains("joint state"), "{r}");
+    assert!(
+        r["message"].as_str().unwrap().contains("joint state"),
+        "{r}"
+    );
 }
 
 /// Collects pe_watch's JSON lines in the background.
@@ -158,7 +212,12 @@ fn watch(domain: u16) -> (Child, mpsc::Receiver<Value>) {
     (child, rx)
 }
 
-fn wait_for(rx: &mpsc::Receiver<Value>, within: Duration, what: &str, pred: impl Fn(&Value) -> bool) -> Value {
+fn wait_for(
+    rx: &mpsc::Receiver<Value>,
+    within: Duration,
+    what: &str,
+    pred: impl Fn(&Value) -> bool,
+) -> Value {
     let end = Instant::now() + within;
     while let Some(left) = end.checked_duration_since(Instant::now()) {
         if let Ok(v) = rx.recv_timeout(left) {
@@ -173,21 +232,42 @@ fn wait_for(rx: &mpsc::Receiver<Value>, within: Duration, what: &str, pred: impl
 #[test]
 #[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
 fn a_killed_controller_makes_the_arm_go_safe_and_the_loop_resumes_after_restart() {
-    let mut suite = Suite::start(33, false, &["plant_bridge", "pam_converter", "motor_stabilizer"]);
+    let mut suite = Suite::start(
+        33,
+        false,
+        &["plant_bridge", "pam_converter", "motor_stabilizer"],
+    );
     let (mut watcher, rx) = watch(33);
-    let plant = |v: &Value, msg: &str| v["name"] == "/pe_arm/plant_bridge" && v["message"].as_str().is_some_and(|m| m.contains(msg));
-    wait_for(&rx, Duration::from_secs(20), "plant running", |v| plant(v, "running"));
+    let plant = |v: &Value, msg: &str| {
+        v["name"] == "/pe_arm/plant_bridge"
+            && v["message"].as_str().is_some_and(|m| m.contains(msg))
+    };
+    wait_for(&rx, Duration::from_secs(20), "plant running", |v| {
+        plant(v, "running")
+    });
     suite.kill("motor_stabilizer");
-    wait_for(&rx, Duration::from_secs(10), "motor commands stale", |v| plant(v, "motor commands stale: PAM vented, motor off"));
+    wait_for(&rx, Duration::from_secs(10), "motor commands stale", |v| {
+        plant(v, "motor commands stale: PAM vented, motor off")
+    });
     suite.spawn("motor_stabilizer");
-    wait_for(&rx, Duration::from_secs(20), "plant running again", |v| plant(v, "running"));
+    wait_for(&rx, Duration::from_secs(20), "plant running again", |v| {
+        plant(v, "running")
+    });
     // And the other way round: the plant goes away, the controllers go safe and say so.
     suite.kill("plant_bridge");
     wait_for(&rx, Duration::from_secs(10), "converter blind", |v| {
-        v["name"] == "/pe_arm/pam_converter" && v["message"].as_str().is_some_and(|m| m.contains("no joint state"))
+        v["name"] == "/pe_arm/pam_converter"
+            && v["message"]
+                .as_str()
+                .is_some_and(|m| m.contains("no joint state"))
     });
     suite.spawn("plant_bridge");
-    wait_for(&rx, Duration::from_secs(20), "plant running after restart", |v| plant(v, "running"));
+    wait_for(
+        &rx,
+        Duration::from_secs(20),
+        "plant running after restart",
+        |v| plant(v, "running"),
+    );
     let _ = watcher.kill();
     let _ = watcher.wait();
 }
@@ -196,21 +276,126 @@ fn a_killed_controller_makes_the_arm_go_safe_and_the_loop_resumes_after_restart(
 fn bad_parameters_stop_a_node_at_start_up_naming_the_key() {
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("bad.yaml");
-    std::fs::write(&bad, "/pe_arm/pam_converter:\n  ros__parameters:\n    pi:\n      kq: 1.0\n").unwrap();
+    std::fs::write(
+        &bad,
+        "/pe_arm/pam_converter:\n  ros__parameters:\n    pi:\n      kq: 1.0\n",
+    )
+    .unwrap();
     let cases: Vec<(&str, Vec<String>, &str)> = vec![
-        ("pam_converter", vec!["--params-file".into(), bad.display().to_string()], "pi.kq"),
-        ("planner", vec!["-p".into(), "max_duration:=-5.0".into()], "max_duration"),
-        ("plant_bridge", vec!["-p".into(), "rate:=0.0".into()], "rate"),
-        ("motor_stabilizer", vec!["-p".into(), "motor.motor_limit:=nan".into()], "motor.motor_limit"),
-        ("planner", vec!["-p".into(), "swing_preset:=paper-swing-up".into()], "swing_preset"),
-        ("plant_bridge", vec!["-p".into(), "lockstep:=maybe".into()], "lockstep"),
+        (
+            "pam_converter",
+            vec!["--params-file".into(), bad.display().to_string()],
+            "pi.kq",
+        ),
+        (
+            "planner",
+            vec!["-p".into(), "max_duration:=-5.0".into()],
+            "max_duration",
+        ),
+        (
+            "plant_bridge",
+            vec!["-p".into(), "rate:=0.0".into()],
+            "rate",
+        ),
+        (
+            "motor_stabilizer",
+            vec!["-p".into(), "motor.motor_limit:=nan".into()],
+            "motor.motor_limit",
+        ),
+        (
+            "planner",
+            vec!["-p".into(), "swing_preset:=paper-swing-up".into()],
+            "swing_preset",
+        ),
+        (
+            "plant_bridge",
+            vec!["-p".into(), "lockstep:=maybe".into()],
+            "lockstep",
+        ),
     ];
     for (node, args, key) in cases {
         // Domain 34: a node that wrongly got as far as DDS would stay on loopback anyway.
-        let out = command(Suite::exe(node), 34).arg("--ros-args").args(&args).output().unwrap();
+        let out = command(Suite::exe(node), 34)
+            .arg("--ros-args")
+            .args(&args)
+            .output()
+            .unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{node} {args:?}: {stderr}");
-        assert!(stderr.contains(key), "{node} {args:?}: `{stderr}` does not name {key}");
+        assert!(
+            stderr.contains(key),
+            "{node} {args:?}: `{stderr}` does not name {key}"
+        );
         assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
     }
+}
+
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize, PartialEq)]
+#[serde(default)]
+struct NoParams {}
+impl pe_hybrid_nodes::ros::params::NodeParams for NoParams {
+    fn validate(&self) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+#[test]
+#[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
+fn nan_and_out_of_range_inputs_are_rejected_with_a_diagnostic_never_applied() {
+    use futures::StreamExt;
+    use pe_hybrid_msgs::*;
+    use pe_hybrid_nodes::ros::{args::RosArgs, qos, RosNode};
+    let _suite = Suite::start(35, false, &["plant_bridge", "pam_converter"]);
+    // This test's own participant, on the same domain and on loopback only.
+    std::env::set_var("ROS_DOMAIN_ID", "35");
+    std::env::set_var("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let mut rn = RosNode::<NoParams>::start_with("bad_input", "/pe_arm", &RosArgs::default()).unwrap();
+        let pcmd = rn.publisher::<PressureCommand>("pam/pressure_command", qos::reliable(10)).unwrap();
+        let mcmd = rn.publisher::<MotorCommand>("motor/torque_command", qos::reliable(10)).unwrap();
+        let js = rn.publisher::<JointState>("/pe_arm/bad/joint_states", qos::reliable(10)).unwrap();
+        let diag = rn.subscription::<DiagnosticArray>("/diagnostics", qos::reliable(100)).unwrap();
+        let pam = rn.subscription::<PamState>("pam/state", qos::reliable(100)).unwrap();
+        rn.spin().unwrap();
+        let _ = js;
+        let mut diags = Box::pin(diag.async_stream());
+        let mut pams = Box::pin(pam.async_stream());
+        let header = Header::at(ros2_client::builtin_interfaces::Time::from_nanos(0));
+        let bad_p = [f64::NAN, 5.0, -1.0];
+        let bad_m = [f64::NAN, 1e6];
+        let mut seen_p = false;
+        let mut seen_m = false;
+        let mut applied_ok = true;
+        let mut pam_samples = 0;
+        let end = tokio::time::Instant::now() + Duration::from_secs(20);
+        let mut tick = tokio::time::interval(Duration::from_millis(20));
+        let mut i = 0usize;
+        while tokio::time::Instant::now() < end && !(seen_p && seen_m && pam_samples > 100) {
+            tokio::select! {
+                _ = tick.tick() => {
+                    i += 1;
+                    let _ = pcmd.publish(PressureCommand { header: header.clone(), plan_id: 1, pressure: bad_p[i % 3], feedforward: 0.0, correction: 0.0, desired_torque: 0.0, saturated: false });
+                    let _ = mcmd.publish(MotorCommand { header: header.clone(), plan_id: 1, torque: bad_m[i % 2], feedforward: 0.0, feedback: 0.0, mode: 1, saturated: false });
+                }
+                Some(Ok((d, _))) = diags.next() => {
+                    for s in d.status {
+                        if s.name == "/pe_arm/plant_bridge" {
+                            seen_p |= s.message.contains("rejected pressure command");
+                            seen_m |= s.message.contains("rejected motor command");
+                        }
+                    }
+                }
+                Some(Ok((p, _))) = pams.next() => {
+                    pam_samples += 1;
+                    // Never applied: the regulator only ever sees a pressure in its range.
+                    applied_ok &= p.pressure_command.is_finite() && (0.0..=0.6).contains(&p.pressure_command);
+                }
+            }
+        }
+        assert!(seen_p, "no diagnostic for the rejected pressure commands");
+        assert!(seen_m, "no diagnostic for the rejected motor commands");
+        assert!(pam_samples > 100, "only {pam_samples} PAM states");
+        assert!(applied_ok, "a bad pressure command reached the plant");
+    });
 }

@@ -43,7 +43,10 @@ pub fn run<P: Plant>(
             None => pam.safe().pressure,
         };
         let torque = mot
-            .next(&State::new(m.theta, m.theta_dot, m.pam_torque), step.as_ref())
+            .next(
+                &State::new(m.theta, m.theta_dot, m.pam_torque),
+                step.as_ref(),
+            )
             .torque;
         plant.write(&Command {
             pressure,

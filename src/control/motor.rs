@@ -83,7 +83,11 @@ impl MotorController {
     fn output(&self, feedforward: f64, feedback: f64, mode: MotorMode) -> MotorOutput {
         let raw = feedforward + feedback;
         let lim = self.settings.motor_limit;
-        let torque = if raw.is_finite() { raw.clamp(-lim, lim) } else { 0.0 };
+        let torque = if raw.is_finite() {
+            raw.clamp(-lim, lim)
+        } else {
+            0.0
+        };
         MotorOutput {
             torque,
             feedforward,
@@ -137,7 +141,10 @@ mod tests {
     #[test]
     fn modes_and_limits() {
         let model = ModelParams::default();
-        let settings = MotorSettings { motor_limit: 10.0, ..Default::default() };
+        let settings = MotorSettings {
+            motor_limit: 10.0,
+            ..Default::default()
+        };
         let mut c = MotorController::new(&model, settings).unwrap();
         let step = PlanStep {
             index: 0,
@@ -158,8 +165,14 @@ mod tests {
         assert_eq!(out.mode, MotorMode::Lqr);
         assert!(out.torque > 0.0, "pushes back toward pi: {}", out.torque);
         // Leaving the capture region ends the hold.
-        assert_eq!(c.next(&State::new(2.0, 0.0, 0.0), None).mode, MotorMode::Safe);
-        assert_eq!(c.next(&State::new(3.1, 0.0, 0.0), None).mode, MotorMode::Safe);
+        assert_eq!(
+            c.next(&State::new(2.0, 0.0, 0.0), None).mode,
+            MotorMode::Safe
+        );
+        assert_eq!(
+            c.next(&State::new(3.1, 0.0, 0.0), None).mode,
+            MotorMode::Safe
+        );
         let out = c.next(&State::new(f64::NAN, 0.0, 0.0), Some(&step));
         assert_eq!(out.torque, 0.0);
     }

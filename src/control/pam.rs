@@ -128,7 +128,11 @@ impl PamController {
         }
         let correction = self.gains.kp * error + self.integral;
         let raw = ff.value + correction;
-        let pressure = if raw.is_finite() { raw.clamp(lo, hi) } else { lo };
+        let pressure = if raw.is_finite() {
+            raw.clamp(lo, hi)
+        } else {
+            lo
+        };
         PressureOutput {
             pressure,
             feedforward: ff.value,
@@ -161,36 +165,89 @@ mod tests {
             let mut c = PamController::new(&model, gains);
             let mut m = plant.read().unwrap();
             for _ in 0..2500 {
-                let d = PamDemand { torque: 30.0, next_torque: 30.0, angle_step: 0.0 };
+                let d = PamDemand {
+                    torque: 30.0,
+                    next_torque: 30.0,
+                    angle_step: 0.0,
+                };
                 let out = c.next(&d, m.theta, m.pam_torque, model.dt);
                 assert!(out.pressure >= 0.0 && out.pressure <= 0.6);
-                plant.write(&Command { pressure: out.pressure, motor_torque: 0.0 }).unwrap();
+                plant
+                    .write(&Command {
+                        pressure: out.pressure,
+                        motor_torque: 0.0,
+                    })
+                    .unwrap();
                 plant.advance(model.dt).unwrap();
                 m = plant.read().unwrap();
             }
             m.pam_torque
         };
-        let ff_only = run(PamPiGains { kp: 0.0, ki: 0.0, integral_limit: 0.0 });
+        let ff_only = run(PamPiGains {
+            kp: 0.0,
+            ki: 0.0,
+            integral_limit: 0.0,
+        });
         let with_pi = run(PamPiGains::default());
-        assert!((ff_only - 30.0).abs() > 1.0, "the model error should show without PI: {ff_only}");
-        assert!((with_pi - 30.0).abs() < 0.05, "PI should remove it: {with_pi}");
+        assert!(
+            (ff_only - 30.0).abs() > 1.0,
+            "the model error should show without PI: {ff_only}"
+        );
+        assert!(
+            (with_pi - 30.0).abs() < 0.05,
+            "PI should remove it: {with_pi}"
+        );
     }
 
     #[test]
     fn anti_windup_stops_integrating_at_the_limit() {
         let model = ModelParams::default();
-        let mut c = PamController::new(&model, PamPiGains { kp: 0.0, ki: 1.0, integral_limit: 10.0 });
+        let mut c = PamController::new(
+            &model,
+            PamPiGains {
+                kp: 0.0,
+                ki: 1.0,
+                integral_limit: 10.0,
+            },
+        );
         // An unreachable torque: saturated high for a long time.
         for _ in 0..1000 {
-            let out = c.next(&PamDemand { torque: 500.0, next_torque: 500.0, angle_step: 0.0 }, 0.3, 0.0, 0.004);
+            let out = c.next(
+                &PamDemand {
+                    torque: 500.0,
+                    next_torque: 500.0,
+                    angle_step: 0.0,
+                },
+                0.3,
+                0.0,
+                0.004,
+            );
             assert_eq!(out.pressure, 0.6);
         }
         // As soon as the error reverses, the command leaves saturation at once.
-        let out = c.next(&PamDemand { torque: 20.0, next_torque: 20.0, angle_step: 0.0 }, 0.3, 40.0, 0.004);
+        let out = c.next(
+            &PamDemand {
+                torque: 20.0,
+                next_torque: 20.0,
+                angle_step: 0.0,
+            },
+            0.3,
+            40.0,
+            0.004,
+        );
         assert!(out.pressure < 0.6, "wound up: {}", out.pressure);
         let safe = c.safe();
         assert_eq!(safe.pressure, 0.0);
-        let out = c.next(&PamDemand { torque: f64::NAN, next_torque: 1.0, angle_step: 0.0 }, 0.3, 0.0, 0.004);
+        let out = c.next(
+            &PamDemand {
+                torque: f64::NAN,
+                next_torque: 1.0,
+                angle_step: 0.0,
+            },
+            0.3,
+            0.0,
+            0.004,
+        );
         assert!(out.pressure.is_finite());
     }
 }

@@ -64,7 +64,7 @@ impl PlannedTrajectory {
         let rel = t - self.start;
         // A sample stamped exactly on t_k belongs to step k despite rounding.
         let k = (rel / self.dt + 1e-6).floor();
-        if !(k >= 0.0) || k as usize >= self.len() {
+        if k.is_nan() || k < 0.0 || k as usize >= self.len() {
             return None;
         }
         let index = k as usize;

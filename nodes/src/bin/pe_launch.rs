@@ -53,7 +53,9 @@ fn main() -> ExitCode {
         .await
         .map_err(pe_hybrid_nodes::nodes::NodeError::Runtime)?;
         if failures > 0 {
-            return Err(pe_hybrid_nodes::nodes::NodeError::Runtime(format!("{failures} node exit(s) with an error")));
+            return Err(pe_hybrid_nodes::nodes::NodeError::Runtime(format!(
+                "{failures} node exit(s) with an error"
+            )));
         }
         Ok(())
     })

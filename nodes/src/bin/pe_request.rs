@@ -19,7 +19,10 @@ use serde::{Deserialize, Serialize};
 use std::time::Duration;
 
 #[derive(Parser)]
-#[command(name = "pe_request", about = "Request, execute and score a PE hybrid trajectory")]
+#[command(
+    name = "pe_request",
+    about = "Request, execute and score a PE hybrid trajectory"
+)]
 struct Cli {
     #[command(subcommand)]
     task: Task,
@@ -30,7 +33,12 @@ struct Cli {
     #[arg(long, global = true, default_value = "")]
     preset: String,
     /// Duration [s] (0 = preset default).
-    #[arg(long, global = true, default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(
+        long,
+        global = true,
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     duration: f64,
     /// After the plan ends, keep watching this long [s] (swing-up default 2).
     #[arg(long, global = true)]
@@ -99,15 +107,25 @@ struct Outcome {
 }
 
 async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
-    let mut rn = RosNode::<NoParams>::start_with("pe_request", "/pe_arm", &args).map_err(NodeError::Config)?;
+    let mut rn = RosNode::<NoParams>::start_with("pe_request", "/pe_arm", &args)
+        .map_err(NodeError::Config)?;
     let cfg = |e: String| NodeError::Config(e);
     let client = rn
-        .client::<PlanTrajectoryRequest, PlanTrajectoryResponse>("planner/plan", &plan_trajectory_service_type())
+        .client::<PlanTrajectoryRequest, PlanTrajectoryResponse>(
+            "planner/plan",
+            &plan_trajectory_service_type(),
+        )
         .map_err(cfg)?;
-    let traj_sub = rn.subscription::<HybridTrajectory>("planner/trajectory", qos::latched()).map_err(cfg)?;
+    let traj_sub = rn
+        .subscription::<HybridTrajectory>("planner/trajectory", qos::latched())
+        .map_err(cfg)?;
     // Deep queues: a lockstep run streams faster than real time and every sample counts.
-    let js_sub = rn.subscription::<JointState>("joint_states", qos::reliable(10_000)).map_err(cfg)?;
-    let p_sub = rn.subscription::<PressureCommand>("pam/pressure_command", qos::reliable(10_000)).map_err(cfg)?;
+    let js_sub = rn
+        .subscription::<JointState>("joint_states", qos::reliable(10_000))
+        .map_err(cfg)?;
+    let p_sub = rn
+        .subscription::<PressureCommand>("pam/pressure_command", qos::reliable(10_000))
+        .map_err(cfg)?;
     rn.spin().map_err(cfg)?;
     let (task, is_swing_up) = match &cli.task {
         Task::Swing { .. } => ("swing", false),
@@ -121,7 +139,11 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
         ..Default::default()
     };
     match cli.task {
-        Task::Swing { freq, amplitude, offset } => {
+        Task::Swing {
+            freq,
+            amplitude,
+            offset,
+        } => {
             req.frequency = freq;
             req.amplitude = amplitude;
             req.offset = offset;
@@ -145,7 +167,10 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
             match tokio::time::timeout_at(deadline, states.next()).await {
                 Ok(Some(Ok((m, _)))) => {
                     let t = to_seconds(&m.header.stamp);
-                    let moving = m.velocity.first().is_none_or(|v| !(v.abs() < 0.02));
+                    let moving = m
+                        .velocity
+                        .first()
+                        .is_none_or(|v| v.is_nan() || v.abs() >= 0.02);
                     match (moving, still_since) {
                         (true, _) => still_since = None,
                         (false, None) => still_since = Some(t),
@@ -154,7 +179,11 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
                     }
                 }
                 Ok(_) => continue,
-                Err(_) => return Err(timeout("the arm to come to rest (is the plant bridge running?)")),
+                Err(_) => {
+                    return Err(timeout(
+                        "the arm to come to rest (is the plant bridge running?)",
+                    ))
+                }
             }
         }
     }
@@ -164,7 +193,8 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
             .async_send_request(req.clone())
             .await
             .map_err(|e| NodeError::Runtime(format!("send request: {e:?}")))?;
-        match tokio::time::timeout(Duration::from_secs(3), client.async_receive_response(id)).await {
+        match tokio::time::timeout(Duration::from_secs(3), client.async_receive_response(id)).await
+        {
             Ok(Ok(r)) => break r,
             Ok(Err(e)) => return Err(NodeError::Runtime(format!("reply: {e:?}"))),
             Err(_) if tokio::time::Instant::now() < deadline => continue,
@@ -237,14 +267,21 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
             }
         }
     }
-    out.rms_error = if out.samples > 0 { (sum2 / out.samples as f64).sqrt() } else { f64::NAN };
+    out.rms_error = if out.samples > 0 {
+        (sum2 / out.samples as f64).sqrt()
+    } else {
+        f64::NAN
+    };
     Ok(out)
 }
 
 fn main() -> std::process::ExitCode {
     // Our own options before --ros-args, ROS arguments after.
     let all: Vec<String> = std::env::args().collect();
-    let split = all.iter().position(|a| a == "--ros-args").unwrap_or(all.len());
+    let split = all
+        .iter()
+        .position(|a| a == "--ros-args")
+        .unwrap_or(all.len());
     let cli = match Cli::try_parse_from(&all[..split]) {
         Ok(c) => c,
         Err(e) => {
@@ -281,6 +318,13 @@ fn main() -> std::process::ExitCode {
                 );
             }
         }
-        if out.success { Ok(()) } else { Err(NodeError::Runtime(format!("planner refused: {}", out.message))) }
+        if out.success {
+            Ok(())
+        } else {
+            Err(NodeError::Runtime(format!(
+                "planner refused: {}",
+                out.message
+            )))
+        }
     })
 }

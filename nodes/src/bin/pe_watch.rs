@@ -28,7 +28,10 @@ impl NodeParams for NoParams {
 
 fn main() -> std::process::ExitCode {
     let all: Vec<String> = std::env::args().skip(1).collect();
-    let split = all.iter().position(|a| a == "--ros-args").unwrap_or(all.len());
+    let split = all
+        .iter()
+        .position(|a| a == "--ros-args")
+        .unwrap_or(all.len());
     let seconds = match &all[..split] {
         [] => f64::INFINITY,
         [flag, v] if flag == "--seconds" => match v.parse::<f64>() {
@@ -51,7 +54,8 @@ fn main() -> std::process::ExitCode {
         }
     };
     run_main(move || async move {
-        let mut rn = RosNode::<NoParams>::start_with("pe_watch", "/", &ros).map_err(NodeError::Config)?;
+        let mut rn =
+            RosNode::<NoParams>::start_with("pe_watch", "/", &ros).map_err(NodeError::Config)?;
         let sub = rn
             .subscription::<DiagnosticArray>("/diagnostics", qos::reliable(10))
             .map_err(NodeError::Config)?;

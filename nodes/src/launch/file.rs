@@ -110,7 +110,10 @@ pub struct LaunchFile {
 fn scalar(v: &serde_yaml::Value) -> String {
     match v {
         serde_yaml::Value::String(s) => s.clone(),
-        other => serde_yaml::to_string(other).unwrap_or_default().trim().to_string(),
+        other => serde_yaml::to_string(other)
+            .unwrap_or_default()
+            .trim()
+            .to_string(),
     }
 }
 
@@ -119,7 +122,10 @@ fn substitute(text: &str, args: &BTreeMap<String, String>, share: &Path) -> Resu
     let mut rest = text;
     while let Some(i) = rest.find("$(") {
         out.push_str(&rest[..i]);
-        let end = rest[i..].find(')').ok_or_else(|| format!("unclosed substitution in `{text}`"))? + i;
+        let end = rest[i..]
+            .find(')')
+            .ok_or_else(|| format!("unclosed substitution in `{text}`"))?
+            + i;
         let inner = rest[i + 2..end].trim();
         let mut words = inner.split_whitespace();
         match (words.next(), words.next()) {
@@ -127,7 +133,9 @@ fn substitute(text: &str, args: &BTreeMap<String, String>, share: &Path) -> Resu
                 args.get(name)
                     .ok_or_else(|| format!("`$(var {name})`: no launch argument `{name}`"))?,
             ),
-            (Some("find-pkg-share"), Some("pe_hybrid")) => out.push_str(&share.display().to_string()),
+            (Some("find-pkg-share"), Some("pe_hybrid")) => {
+                out.push_str(&share.display().to_string())
+            }
             _ => return Err(format!("unsupported substitution `$({inner})`")),
         }
         rest = &rest[end + 1..];
@@ -139,7 +147,11 @@ fn substitute(text: &str, args: &BTreeMap<String, String>, share: &Path) -> Resu
 impl LaunchFile {
     /// Parses launch-file text; `overrides` are `name:=value` launch arguments and `share`
     /// is what `$(find-pkg-share pe_hybrid)` stands for.
-    pub fn parse(text: &str, overrides: &BTreeMap<String, String>, share: &Path) -> Result<Self, String> {
+    pub fn parse(
+        text: &str,
+        overrides: &BTreeMap<String, String>,
+        share: &Path,
+    ) -> Result<Self, String> {
         let root: Root = serde_yaml::from_str(text).map_err(|e| e.to_string())?;
         let mut args = BTreeMap::new();
         for e in &root.launch {
@@ -148,20 +160,34 @@ impl LaunchFile {
             }
             if let Some(a) = &e.arg {
                 let _ = &a.description;
-                let v = overrides.get(&a.name).cloned().or_else(|| a.default.clone());
-                let v = v.ok_or_else(|| format!("launch argument `{}` has no default: give `{}:=VALUE`", a.name, a.name))?;
+                let v = overrides
+                    .get(&a.name)
+                    .cloned()
+                    .or_else(|| a.default.clone());
+                let v = v.ok_or_else(|| {
+                    format!(
+                        "launch argument `{}` has no default: give `{}:=VALUE`",
+                        a.name, a.name
+                    )
+                })?;
                 let v = substitute(&v, &args, share)?;
                 args.insert(a.name.clone(), v);
             }
         }
         if let Some(unknown) = overrides.keys().find(|k| !args.contains_key(*k)) {
-            return Err(format!("unknown launch argument `{unknown}` (declared: {})", args.keys().cloned().collect::<Vec<_>>().join(", ")));
+            return Err(format!(
+                "unknown launch argument `{unknown}` (declared: {})",
+                args.keys().cloned().collect::<Vec<_>>().join(", ")
+            ));
         }
         let mut nodes = vec![];
         for e in root.launch {
             let Some(n) = e.node else { continue };
             if n.pkg != "pe_hybrid" {
-                return Err(format!("node `{}`: package `{}` is not pe_hybrid", n.exec, n.pkg));
+                return Err(format!(
+                    "node `{}`: package `{}` is not pe_hybrid",
+                    n.exec, n.pkg
+                ));
             }
             let _ = &n.output;
             let sub = |s: &str| substitute(s, &args, share);
@@ -169,7 +195,11 @@ impl LaunchFile {
                 Some(s) => sub(s)?,
                 None => n.exec.clone(),
             };
-            let mut argv = vec!["--ros-args".to_string(), "-r".into(), format!("__node:={name}")];
+            let mut argv = vec![
+                "--ros-args".to_string(),
+                "-r".into(),
+                format!("__node:={name}"),
+            ];
             let namespace = match &n.namespace {
                 Some(ns) => {
                     let ns = sub(ns)?;
@@ -181,8 +211,14 @@ impl LaunchFile {
             for p in &n.param {
                 match (&p.from, &p.name, &p.value) {
                     (Some(f), None, None) => argv.extend(["--params-file".into(), sub(f)?]),
-                    (None, Some(name), Some(v)) => argv.extend(["-p".into(), format!("{}:={}", sub(name)?, sub(&scalar(v))?)]),
-                    _ => return Err(format!("node `{name}`: a param needs either `from:` or `name:` and `value:`")),
+                    (None, Some(name), Some(v)) => {
+                        argv.extend(["-p".into(), format!("{}:={}", sub(name)?, sub(&scalar(v))?)])
+                    }
+                    _ => {
+                        return Err(format!(
+                            "node `{name}`: a param needs either `from:` or `name:` and `value:`"
+                        ))
+                    }
                 }
             }
             for r in &n.remap {
@@ -196,7 +232,13 @@ impl LaunchFile {
                 None => false,
                 Some(v) => matches!(sub(&scalar(v))?.as_str(), "true" | "True"),
             };
-            nodes.push(NodeSpec { exec: n.exec, name, namespace, respawn, argv });
+            nodes.push(NodeSpec {
+                exec: n.exec,
+                name,
+                namespace,
+                respawn,
+                argv,
+            });
         }
         Ok(Self { nodes, args })
     }
@@ -220,15 +262,35 @@ mod tests {
 
     #[test]
     fn the_shipped_launch_file_parses() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch_scripts/pe_arm.launch.yaml");
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch_scripts/pe_arm.launch.yaml");
         let mut o = BTreeMap::new();
         o.insert("lockstep".to_string(), "true".to_string());
         let lf = LaunchFile::load(&path, &o).unwrap();
         let execs: Vec<&str> = lf.nodes.iter().map(|n| n.exec.as_str()).collect();
-        assert_eq!(execs, ["plant_bridge", "pam_converter", "motor_stabilizer", "planner"]);
+        assert_eq!(
+            execs,
+            [
+                "plant_bridge",
+                "pam_converter",
+                "motor_stabilizer",
+                "planner"
+            ]
+        );
         let plant = &lf.nodes[0];
-        assert!(plant.argv.iter().any(|a| a.ends_with("params/pe_arm.yaml")), "{:?}", plant.argv);
-        assert!(plant.argv.iter().any(|a| a.ends_with("params/pe_arm_lockstep.yaml")), "{:?}", plant.argv);
+        assert!(
+            plant.argv.iter().any(|a| a.ends_with("params/pe_arm.yaml")),
+            "{:?}",
+            plant.argv
+        );
+        assert!(
+            plant
+                .argv
+                .iter()
+                .any(|a| a.ends_with("params/pe_arm_lockstep.yaml")),
+            "{:?}",
+            plant.argv
+        );
         assert!(plant.argv.contains(&"__ns:=/pe_arm".to_string()));
     }
 
@@ -243,7 +305,15 @@ mod tests {
         assert!(argv.contains(&"joint_states:=/js".to_string()));
         let mut o = BTreeMap::new();
         o.insert("bogus".to_string(), "1".to_string());
-        assert!(LaunchFile::parse(text, &o, Path::new("/")).unwrap_err().contains("bogus"));
-        assert!(LaunchFile::parse(&text.replace("$(var ns)", "$(var nope)"), &BTreeMap::new(), Path::new("/")).unwrap_err().contains("nope"));
+        assert!(LaunchFile::parse(text, &o, Path::new("/"))
+            .unwrap_err()
+            .contains("bogus"));
+        assert!(LaunchFile::parse(
+            &text.replace("$(var ns)", "$(var nope)"),
+            &BTreeMap::new(),
+            Path::new("/")
+        )
+        .unwrap_err()
+        .contains("nope"));
     }
 }

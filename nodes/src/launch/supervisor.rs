@@ -18,8 +18,20 @@ fn spawn(bin_dir: &Path, spec: &NodeSpec) -> Result<Child, String> {
         .spawn()
         .map_err(|e| format!("cannot start {}: {e}", exe.display()))?;
     for (stream, is_err) in [
-        (child.stdout.take().map(|s| Box::new(s) as Box<dyn tokio::io::AsyncRead + Unpin + Send>), false),
-        (child.stderr.take().map(|s| Box::new(s) as Box<dyn tokio::io::AsyncRead + Unpin + Send>), true),
+        (
+            child
+                .stdout
+                .take()
+                .map(|s| Box::new(s) as Box<dyn tokio::io::AsyncRead + Unpin + Send>),
+            false,
+        ),
+        (
+            child
+                .stderr
+                .take()
+                .map(|s| Box::new(s) as Box<dyn tokio::io::AsyncRead + Unpin + Send>),
+            true,
+        ),
     ] {
         let Some(stream) = stream else { continue };
         let name = spec.name.clone();
@@ -41,7 +53,9 @@ fn interrupt(child: &Child) {
     if let Some(pid) = child.id() {
         // SAFETY-free: `kill` with SIGINT through the command line tool keeps this crate
         // free of unsafe code and of a libc dependency.
-        let _ = std::process::Command::new("kill").args(["-INT", &pid.to_string()]).status();
+        let _ = std::process::Command::new("kill")
+            .args(["-INT", &pid.to_string()])
+            .status();
     }
 }
 
@@ -88,7 +102,10 @@ pub async fn supervise(
             }
         }
     }
-    eprintln!("[pe_launch] stopping {} node(s)", children.iter().flatten().count());
+    eprintln!(
+        "[pe_launch] stopping {} node(s)",
+        children.iter().flatten().count()
+    );
     for child in children.iter().flatten() {
         interrupt(child);
     }
@@ -98,7 +115,10 @@ pub async fn supervise(
         match tokio::time::timeout_at(deadline, child.wait()).await {
             Ok(Ok(status)) => eprintln!("[pe_launch] {} stopped: {status}", specs[i].name),
             _ => {
-                eprintln!("[pe_launch] {} did not stop in {grace:?}: killing it", specs[i].name);
+                eprintln!(
+                    "[pe_launch] {} did not stop in {grace:?}: killing it",
+                    specs[i].name
+                );
                 let _ = child.kill().await;
             }
         }

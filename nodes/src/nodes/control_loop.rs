@@ -37,7 +37,12 @@ pub trait ControlLaw {
     /// A new plan starts.
     fn new_plan(&mut self, plan: &PlannedTrajectory);
     /// The command answering `sample` (`plan` is the one being followed, if any).
-    fn command(&mut self, header: Header, sample: &ArmSample, plan: Option<&PlannedTrajectory>) -> (Self::Msg, Status);
+    fn command(
+        &mut self,
+        header: Header,
+        sample: &ArmSample,
+        plan: Option<&PlannedTrajectory>,
+    ) -> (Self::Msg, Status);
     /// The safe command.
     fn safe(&mut self, header: Header) -> Self::Msg;
 }
@@ -62,14 +67,25 @@ where
 {
     let cfg = |e: String| NodeError::Config(e);
     let mut law = make_law(&rn.params()).map_err(cfg)?;
-    let traj_sub = rn.subscription::<HybridTrajectory>("planner/trajectory", qos::latched()).map_err(cfg)?;
-    let js_sub = rn.subscription::<JointState>("joint_states", qos::reliable(10)).map_err(cfg)?;
-    let pam_sub = rn.subscription::<PamState>("pam/state", qos::reliable(10)).map_err(cfg)?;
-    let cmd_pub = rn.publisher::<L::Msg>(command_topic, qos::reliable(10)).map_err(cfg)?;
+    let traj_sub = rn
+        .subscription::<HybridTrajectory>("planner/trajectory", qos::latched())
+        .map_err(cfg)?;
+    let js_sub = rn
+        .subscription::<JointState>("joint_states", qos::reliable(10))
+        .map_err(cfg)?;
+    let pam_sub = rn
+        .subscription::<PamState>("pam/state", qos::reliable(10))
+        .map_err(cfg)?;
+    let cmd_pub = rn
+        .publisher::<L::Msg>(command_topic, qos::reliable(10))
+        .map_err(cfg)?;
     let mut diag = rn.diagnostics().map_err(cfg)?;
     rn.spin().map_err(cfg)?;
     let log = rn.logger.clone();
-    log.info(&format!("publishing {}", rn.names.resolve(command_topic).unwrap_or_default()));
+    log.info(&format!(
+        "publishing {}",
+        rn.names.resolve(command_topic).unwrap_or_default()
+    ));
 
     let mut trajs = Box::pin(traj_sub.async_stream());
     let mut states = Box::pin(js_sub.async_stream());
@@ -100,6 +116,14 @@ where
                     Ok(Some(p)) => {
                         if p.plan_id != last_plan_id {
                             log.info(&format!("plan {} ({} steps) starts at t = {:.3} s", p.plan_id, p.len(), p.start));
+                            if let Some((_, _, now)) = &last_state {
+                                if *now > p.start {
+                                    let msg = format!("plan {} arrived {:.3} s after its start: its first {} steps are skipped (raise the planner's execute_lead)",
+                                        p.plan_id, now - p.start, ((now - p.start) / p.dt).ceil());
+                                    log.warn(&msg);
+                                    diag.report(DiagnosticStatus::WARN, &msg, &[], *now);
+                                }
+                            }
                             last_plan_id = p.plan_id;
                             law.new_plan(&p);
                             plan = Some(p);
@@ -148,7 +172,9 @@ where
                 if let Err(e) = cmd_pub.publish(cmd) {
                     log.warn(&format!("could not publish the command: {e:?}"));
                 }
-                diag.report(status.level, &status.message, &status.values.iter().map(|(k, v)| (*k, v.clone())).collect::<Vec<_>>(), t);
+                if diag.wants(status.level, &status.message) {
+                    diag.report(status.level, &status.message, &status.values.iter().map(|(k, v)| (*k, v.clone())).collect::<Vec<_>>(), t);
+                }
                 last_state = Some((Instant::now(), m.header, t));
             }
             _ = watchdog.tick() => {

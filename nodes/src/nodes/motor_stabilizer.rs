@@ -26,27 +26,46 @@ pub struct MotorStabilizerParams {
 
 impl Default for MotorStabilizerParams {
     fn default() -> Self {
-        Self { period: 0.004, stale_periods: 3, motor: MotorSettings::default(), model: ModelParams::default() }
+        Self {
+            period: 0.004,
+            stale_periods: 3,
+            motor: MotorSettings::default(),
+            model: ModelParams::default(),
+        }
     }
 }
 
 impl NodeParams for MotorStabilizerParams {
     fn validate(&self) -> Result<(), String> {
         if !(self.period.is_finite() && self.period > 0.0 && self.period <= 1.0) {
-            return Err(format!("parameter `period` = {} must be in (0, 1] s", self.period));
+            return Err(format!(
+                "parameter `period` = {} must be in (0, 1] s",
+                self.period
+            ));
         }
         if self.stale_periods == 0 {
             return Err("parameter `stale_periods` = 0 must be >= 1".into());
         }
         let m = &self.motor;
         if !(m.motor_limit.is_finite() && m.motor_limit >= 0.0) {
-            return Err(format!("parameter `motor.motor_limit` = {} must be finite and >= 0", m.motor_limit));
+            return Err(format!(
+                "parameter `motor.motor_limit` = {} must be finite and >= 0",
+                m.motor_limit
+            ));
         }
-        if !(m.lqr_capture_angle.is_finite() && m.lqr_capture_angle > 0.0 && m.lqr_capture_angle < std::f64::consts::PI) {
-            return Err(format!("parameter `motor.lqr_capture_angle` = {} must be in (0, pi)", m.lqr_capture_angle));
+        if !(m.lqr_capture_angle.is_finite()
+            && m.lqr_capture_angle > 0.0
+            && m.lqr_capture_angle < std::f64::consts::PI)
+        {
+            return Err(format!(
+                "parameter `motor.lqr_capture_angle` = {} must be in (0, pi)",
+                m.lqr_capture_angle
+            ));
         }
         self.model.validate().map_err(|e| format!("model.{e}"))?;
-        pe_hybrid::lqr::UprightLqr::new(&self.model, &m.lqr).map(|_| ()).map_err(|e| format!("motor.lqr: {e}"))
+        pe_hybrid::lqr::UprightLqr::new(&self.model, &m.lqr)
+            .map(|_| ())
+            .map_err(|e| format!("motor.lqr: {e}"))
     }
 }
 
@@ -76,34 +95,74 @@ impl ControlLaw for MotorLaw {
 
     fn new_plan(&mut self, _plan: &PlannedTrajectory) {}
 
-    fn command(&mut self, header: Header, s: &ArmSample, plan: Option<&PlannedTrajectory>) -> (MotorCommand, Status) {
+    fn command(
+        &mut self,
+        header: Header,
+        s: &ArmSample,
+        plan: Option<&PlannedTrajectory>,
+    ) -> (MotorCommand, Status) {
         let step = plan.and_then(|p| p.step_at(s.t).map(|st| (p.plan_id, st)));
         let plan_id = step.map_or(0, |(id, _)| id);
         // Without this step's load-cell reading, the PAM torque deviation counts as zero.
-        let tau_p = s.pam_torque.unwrap_or_else(|| step.map_or(0.0, |(_, st)| st.state[2]));
+        let tau_p = s
+            .pam_torque
+            .unwrap_or_else(|| step.map_or(0.0, |(_, st)| st.state[2]));
         let x = State::new(s.theta, s.theta_dot, tau_p);
         let out = self.controller.next(&x, step.as_ref().map(|(_, st)| st));
-        let level = if out.saturated { DiagnosticStatus::WARN } else { DiagnosticStatus::OK };
+        let level = if out.saturated {
+            DiagnosticStatus::WARN
+        } else {
+            DiagnosticStatus::OK
+        };
         let message = match (out.mode, out.saturated) {
             (MotorMode::Safe, _) => "idle: motor off".to_string(),
             (MotorMode::Plan, false) => format!("following plan {plan_id}"),
             (MotorMode::Lqr, false) => "LQR holding the upright".to_string(),
-            (_, true) => format!("torque {:.2} N m clamped to the motor limit", out.feedforward + out.feedback),
+            (_, true) => format!(
+                "torque {:.2} N m clamped to the motor limit",
+                out.feedforward + out.feedback
+            ),
         };
-        let msg = MotorCommand { header, plan_id, torque: out.torque, feedforward: out.feedforward, feedback: out.feedback, mode: mode_code(out.mode), saturated: out.saturated };
-        (msg, Status { level, message, values: vec![("torque", format!("{:.3}", out.torque))] })
+        let msg = MotorCommand {
+            header,
+            plan_id,
+            torque: out.torque,
+            feedforward: out.feedforward,
+            feedback: out.feedback,
+            mode: mode_code(out.mode),
+            saturated: out.saturated,
+        };
+        (
+            msg,
+            Status {
+                level,
+                message,
+                values: vec![("torque", format!("{:.3}", out.torque))],
+            },
+        )
     }
 
     fn safe(&mut self, header: Header) -> MotorCommand {
         let out = self.controller.safe_while_blind();
-        MotorCommand { header, plan_id: 0, torque: out.torque, feedforward: 0.0, feedback: 0.0, mode: MotorCommand::MODE_SAFE, saturated: false }
+        MotorCommand {
+            header,
+            plan_id: 0,
+            torque: out.torque,
+            feedforward: 0.0,
+            feedback: 0.0,
+            mode: MotorCommand::MODE_SAFE,
+            saturated: false,
+        }
     }
 }
 
 pub async fn run() -> Result<(), NodeError> {
-    let rn = RosNode::<MotorStabilizerParams>::start("motor_stabilizer", "/pe_arm").map_err(NodeError::Config)?;
+    let rn = RosNode::<MotorStabilizerParams>::start("motor_stabilizer", "/pe_arm")
+        .map_err(NodeError::Config)?;
     control_loop::run(rn, "motor/torque_command", |p: &MotorStabilizerParams| {
-        Ok(MotorLaw { controller: MotorController::new(&p.model, p.motor).map_err(|e| e.to_string())? })
+        Ok(MotorLaw {
+            controller: MotorController::new(&p.model, p.motor).map_err(|e| e.to_string())?,
+        })
     })
     .await
 }

@@ -37,12 +37,19 @@ impl Default for PamConverterParams {
 impl NodeParams for PamConverterParams {
     fn validate(&self) -> Result<(), String> {
         if !(self.period.is_finite() && self.period > 0.0 && self.period <= 1.0) {
-            return Err(format!("parameter `period` = {} must be in (0, 1] s", self.period));
+            return Err(format!(
+                "parameter `period` = {} must be in (0, 1] s",
+                self.period
+            ));
         }
         if self.stale_periods == 0 {
             return Err("parameter `stale_periods` = 0 must be >= 1".into());
         }
-        for (k, v) in [("pi.kp", self.pi.kp), ("pi.ki", self.pi.ki), ("pi.integral_limit", self.pi.integral_limit)] {
+        for (k, v) in [
+            ("pi.kp", self.pi.kp),
+            ("pi.ki", self.pi.ki),
+            ("pi.integral_limit", self.pi.integral_limit),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("parameter `{k}` = {v} must be finite and >= 0"));
             }
@@ -73,41 +80,103 @@ impl ControlLaw for PamLaw {
         self.controller.reset();
     }
 
-    fn command(&mut self, header: Header, s: &ArmSample, plan: Option<&PlannedTrajectory>) -> (PressureCommand, Status) {
+    fn command(
+        &mut self,
+        header: Header,
+        s: &ArmSample,
+        plan: Option<&PlannedTrajectory>,
+    ) -> (PressureCommand, Status) {
         let step = plan.and_then(|p| p.step_at(s.t).map(|st| (p.plan_id, st)));
         let Some((plan_id, st)) = step else {
             let out = self.controller.safe();
-            let msg = PressureCommand { header, plan_id: 0, pressure: out.pressure, feedforward: 0.0, correction: 0.0, desired_torque: 0.0, saturated: false };
-            return (msg, Status { level: DiagnosticStatus::OK, message: "idle: PAM vented".into(), values: vec![] });
+            let msg = PressureCommand {
+                header,
+                plan_id: 0,
+                pressure: out.pressure,
+                feedforward: 0.0,
+                correction: 0.0,
+                desired_torque: 0.0,
+                saturated: false,
+            };
+            return (
+                msg,
+                Status {
+                    level: DiagnosticStatus::OK,
+                    message: "idle: PAM vented".into(),
+                    values: vec![],
+                },
+            );
         };
         let demand = PlannedTrajectory::pam_demand(&st, self.dynamics.beta());
         let planned = demand.torque;
         // Without a recent load-cell reading the PI loop holds (feed-forward only).
         let measured = s.pam_torque.unwrap_or(planned);
-        let out = self.controller.next(&demand, s.theta, measured, self.period);
-        let mut status = Status { level: DiagnosticStatus::OK, message: format!("following plan {plan_id}"), values: vec![("pressure", format!("{:.4}", out.pressure))] };
+        let out = self
+            .controller
+            .next(&demand, s.theta, measured, self.period);
+        let mut status = Status {
+            level: DiagnosticStatus::OK,
+            message: format!("following plan {plan_id}"),
+            values: vec![("pressure", format!("{:.4}", out.pressure))],
+        };
         if out.saturated || out.map_flags.any() {
             status.level = DiagnosticStatus::WARN;
             let flags = out.map_flags.describe();
-            status.message = format!("plan {plan_id}: {}{}{}", if out.saturated { "pressure clamped to the regulator range" } else { "" }, if out.saturated && !flags.is_empty() { "; " } else { "" }, flags);
+            status.message = format!(
+                "plan {plan_id}: {}{}{}",
+                if out.saturated {
+                    "pressure clamped to the regulator range"
+                } else {
+                    ""
+                },
+                if out.saturated && !flags.is_empty() {
+                    "; "
+                } else {
+                    ""
+                },
+                flags
+            );
         }
         if s.pam_torque.is_none() {
-            status.values.push(("load_cell", "missing for this step".into()));
+            status
+                .values
+                .push(("load_cell", "missing for this step".into()));
         }
-        let msg = PressureCommand { header, plan_id, pressure: out.pressure, feedforward: out.feedforward, correction: out.correction, desired_torque: planned, saturated: out.saturated };
+        let msg = PressureCommand {
+            header,
+            plan_id,
+            pressure: out.pressure,
+            feedforward: out.feedforward,
+            correction: out.correction,
+            desired_torque: planned,
+            saturated: out.saturated,
+        };
         (msg, status)
     }
 
     fn safe(&mut self, header: Header) -> PressureCommand {
         let out = self.controller.safe();
-        PressureCommand { header, plan_id: 0, pressure: out.pressure, feedforward: 0.0, correction: 0.0, desired_torque: 0.0, saturated: false }
+        PressureCommand {
+            header,
+            plan_id: 0,
+            pressure: out.pressure,
+            feedforward: 0.0,
+            correction: 0.0,
+            desired_torque: 0.0,
+            saturated: false,
+        }
     }
 }
 
 pub async fn run() -> Result<(), NodeError> {
-    let rn = RosNode::<PamConverterParams>::start("pam_converter", "/pe_arm").map_err(NodeError::Config)?;
+    let rn = RosNode::<PamConverterParams>::start("pam_converter", "/pe_arm")
+        .map_err(NodeError::Config)?;
     control_loop::run(rn, "pam/pressure_command", |p: &PamConverterParams| {
-        Ok(PamLaw { controller: PamController::new(&p.model, p.pi), dynamics: HybridDynamics::new(&p.model), period: p.period })
+        Ok(PamLaw {
+            controller: PamController::new(&p.model, p.pi),
+            dynamics: HybridDynamics::new(&p.model),
+            period: p.period,
+        })
     })
     .await
 }

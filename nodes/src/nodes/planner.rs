@@ -8,7 +8,7 @@ use crate::convert::trajectory_msg;
 use crate::ros::params::NodeParams;
 use crate::ros::time::to_seconds;
 use crate::ros::{qos, RosNode};
-use futures::StreamExt;
+use futures::{FutureExt, StreamExt};
 use pe_hybrid::model::ModelParams;
 use pe_hybrid::plan::plan;
 use pe_hybrid::preset::{Overrides, Preset, TaskType};
@@ -55,17 +55,27 @@ impl NodeParams for PlannerParams {
         ] {
             let p = Preset::builtin(name).map_err(|e| format!("parameter `{key}`: {e}"))?;
             if p.task != task {
-                return Err(format!("parameter `{key}` = {name} is a {} preset", p.task.name()));
+                return Err(format!(
+                    "parameter `{key}` = {name} is a {} preset",
+                    p.task.name()
+                ));
             }
         }
         let range = |key: &str, v: f64, lo: f64, hi: f64| {
             if v.is_finite() && v >= lo && v <= hi {
                 Ok(())
             } else {
-                Err(format!("parameter `{key}` = {v} is out of range: must be in [{lo}, {hi}]"))
+                Err(format!(
+                    "parameter `{key}` = {v} is out of range: must be in [{lo}, {hi}]"
+                ))
             }
         };
-        range("max_duration", self.max_duration, 0.004, pe_hybrid::preset::MAX_DURATION)?;
+        range(
+            "max_duration",
+            self.max_duration,
+            0.004,
+            pe_hybrid::preset::MAX_DURATION,
+        )?;
         range("execute_lead", self.execute_lead, 0.0, 10.0)?;
         range("state_timeout", self.state_timeout, 0.0, 60.0)?;
         self.model.validate().map_err(|e| format!("model.{e}"))
@@ -84,7 +94,9 @@ struct ArmState {
 
 fn finite_non_negative(field: &str, v: f64) -> Result<Option<f64>, String> {
     if !v.is_finite() || v < 0.0 {
-        Err(format!("`{field}` = {v} must be a finite number >= 0 (0 = preset default)"))
+        Err(format!(
+            "`{field}` = {v} must be a finite number >= 0 (0 = preset default)"
+        ))
     } else if v == 0.0 {
         Ok(None)
     } else {
@@ -93,11 +105,18 @@ fn finite_non_negative(field: &str, v: f64) -> Result<Option<f64>, String> {
 }
 
 /// Checks a request and turns it into the preset and overrides to plan with.
-pub fn interpret(req: &PlanTrajectoryRequest, params: &PlannerParams) -> Result<(Preset, Overrides), String> {
+pub fn interpret(
+    req: &PlanTrajectoryRequest,
+    params: &PlannerParams,
+) -> Result<(Preset, Overrides), String> {
     let task = match req.task.as_str() {
         "swing" => TaskType::Swing,
         "swing_up" => TaskType::SwingUp,
-        other => return Err(format!("`task` = \"{other}\" is unknown: use \"swing\" or \"swing_up\"")),
+        other => {
+            return Err(format!(
+                "`task` = \"{other}\" is unknown: use \"swing\" or \"swing_up\""
+            ))
+        }
     };
     let name = if req.preset.is_empty() {
         match task {
@@ -109,22 +128,35 @@ pub fn interpret(req: &PlanTrajectoryRequest, params: &PlannerParams) -> Result<
     };
     let preset = Preset::builtin(&name).map_err(|e| format!("`preset`: {e}"))?;
     if preset.task != task {
-        return Err(format!("`preset` = {name} is a {} preset, not a {} one", preset.task.name(), task.name()));
+        return Err(format!(
+            "`preset` = {name} is a {} preset, not a {} one",
+            preset.task.name(),
+            task.name()
+        ));
     }
     if !req.offset.is_finite() {
         return Err(format!("`offset` = {} must be finite", req.offset));
     }
     if !req.target_angle.is_finite() {
-        return Err(format!("`target_angle` = {} must be finite", req.target_angle));
+        return Err(format!(
+            "`target_angle` = {} must be finite",
+            req.target_angle
+        ));
     }
     let duration = finite_non_negative("duration", req.duration)?;
     if let Some(d) = duration {
         if d > params.max_duration {
-            return Err(format!("`duration` = {d} s is over the maximum of {} s (parameter max_duration)", params.max_duration));
+            return Err(format!(
+                "`duration` = {d} s is over the maximum of {} s (parameter max_duration)",
+                params.max_duration
+            ));
         }
     }
     if duration.is_none() && preset.duration > params.max_duration {
-        return Err(format!("the preset's duration {} s is over max_duration {} s", preset.duration, params.max_duration));
+        return Err(format!(
+            "the preset's duration {} s is over max_duration {} s",
+            preset.duration, params.max_duration
+        ));
     }
     let overrides = Overrides {
         frequency: finite_non_negative("frequency", req.frequency)?,
@@ -147,14 +179,24 @@ fn failure(message: String) -> PlanTrajectoryResponse {
 }
 
 pub async fn run() -> Result<(), NodeError> {
-    let mut rn = RosNode::<PlannerParams>::start("planner", "/pe_arm").map_err(NodeError::Config)?;
+    let mut rn =
+        RosNode::<PlannerParams>::start("planner", "/pe_arm").map_err(NodeError::Config)?;
     let cfg = |e: String| NodeError::Config(e);
     let server = rn
-        .server::<PlanTrajectoryRequest, PlanTrajectoryResponse>("~/plan", &plan_trajectory_service_type())
+        .server::<PlanTrajectoryRequest, PlanTrajectoryResponse>(
+            "~/plan",
+            &plan_trajectory_service_type(),
+        )
         .map_err(cfg)?;
-    let traj_pub = rn.publisher::<HybridTrajectory>("~/trajectory", qos::latched()).map_err(cfg)?;
-    let js_sub = rn.subscription::<JointState>("joint_states", qos::reliable(10)).map_err(cfg)?;
-    let pam_sub = rn.subscription::<PamState>("pam/state", qos::reliable(10)).map_err(cfg)?;
+    let traj_pub = rn
+        .publisher::<HybridTrajectory>("~/trajectory", qos::latched())
+        .map_err(cfg)?;
+    let js_sub = rn
+        .subscription::<JointState>("joint_states", qos::reliable(10))
+        .map_err(cfg)?;
+    let pam_sub = rn
+        .subscription::<PamState>("pam/state", qos::reliable(10))
+        .map_err(cfg)?;
     let mut diag = rn.diagnostics().map_err(cfg)?;
     rn.spin().map_err(cfg)?;
     let log = rn.logger.clone();
@@ -229,7 +271,15 @@ pub async fn run() -> Result<(), NodeError> {
                             match solved {
                                 Ok(Ok(p)) => {
                                     next_id += 1;
-                                    let start = if req.execute { fresh.map(|a| a.stamp + params.execute_lead) } else { None };
+                                    // The plant kept running while we solved (much faster than
+                                    // real time in lockstep): start after its latest state.
+                                    while let Some(Some(Ok((m, _)))) = js.next().now_or_never() {
+                                        if let Some(a) = arm.as_mut() {
+                                            a.stamp = a.stamp.max(to_seconds(&m.header.stamp));
+                                        }
+                                    }
+                                    let latest = arm.map(|a| a.stamp);
+                                    let start = if req.execute { latest.map(|s| s + params.execute_lead) } else { None };
                                     let msg = trajectory_msg(&p, next_id, start);
                                     let m = p.metrics;
                                     // The trajectory goes out first, on the topic; the reply stays small.
@@ -280,7 +330,11 @@ mod tests {
     use super::*;
 
     fn req(task: &str) -> PlanTrajectoryRequest {
-        PlanTrajectoryRequest { task: task.into(), frequency: 2.0, ..Default::default() }
+        PlanTrajectoryRequest {
+            task: task.into(),
+            frequency: 2.0,
+            ..Default::default()
+        }
     }
 
     #[test]
@@ -290,17 +344,62 @@ mod tests {
         assert!(interpret(&req("swing_up"), &p).is_ok());
         let e = interpret(&req("jump"), &p).unwrap_err();
         assert!(e.contains("`task`"), "{e}");
-        let e = interpret(&PlanTrajectoryRequest { frequency: -1.0, ..req("swing") }, &p).unwrap_err();
+        let e = interpret(
+            &PlanTrajectoryRequest {
+                frequency: -1.0,
+                ..req("swing")
+            },
+            &p,
+        )
+        .unwrap_err();
         assert!(e.contains("`frequency`"), "{e}");
-        let e = interpret(&PlanTrajectoryRequest { frequency: f64::NAN, ..req("swing") }, &p).unwrap_err();
+        let e = interpret(
+            &PlanTrajectoryRequest {
+                frequency: f64::NAN,
+                ..req("swing")
+            },
+            &p,
+        )
+        .unwrap_err();
         assert!(e.contains("`frequency`"), "{e}");
-        let e = interpret(&PlanTrajectoryRequest { duration: 31.0, ..req("swing") }, &p).unwrap_err();
-        assert!(e.contains("`duration`") && e.contains("max_duration"), "{e}");
-        let e = interpret(&PlanTrajectoryRequest { amplitude: f64::INFINITY, ..req("swing") }, &p).unwrap_err();
+        let e = interpret(
+            &PlanTrajectoryRequest {
+                duration: 31.0,
+                ..req("swing")
+            },
+            &p,
+        )
+        .unwrap_err();
+        assert!(
+            e.contains("`duration`") && e.contains("max_duration"),
+            "{e}"
+        );
+        let e = interpret(
+            &PlanTrajectoryRequest {
+                amplitude: f64::INFINITY,
+                ..req("swing")
+            },
+            &p,
+        )
+        .unwrap_err();
         assert!(e.contains("`amplitude`"), "{e}");
-        let e = interpret(&PlanTrajectoryRequest { preset: "paper-deg".into(), ..req("swing_up") }, &p).unwrap_err();
+        let e = interpret(
+            &PlanTrajectoryRequest {
+                preset: "paper-deg".into(),
+                ..req("swing_up")
+            },
+            &p,
+        )
+        .unwrap_err();
         assert!(e.contains("`preset`"), "{e}");
-        let e = interpret(&PlanTrajectoryRequest { frequency: 99.0, ..req("swing") }, &p).unwrap_err();
+        let e = interpret(
+            &PlanTrajectoryRequest {
+                frequency: 99.0,
+                ..req("swing")
+            },
+            &p,
+        )
+        .unwrap_err();
         assert!(e.contains("frequency"), "{e}");
     }
 }

@@ -38,6 +38,9 @@ pub struct PlantBridgeParams {
     pub safe_together: bool,
     /// The joint's name in `joint_states`.
     pub joint_name: String,
+    /// If set, on shutdown write the loop's timing figures (command latency, period jitter)
+    /// as JSON to this file.
+    pub stats_file: String,
     pub sim: SimConfig,
     pub model: ModelParams,
 }
@@ -53,6 +56,7 @@ impl Default for PlantBridgeParams {
             publish_clock: true,
             safe_together: true,
             joint_name: "knee".into(),
+            stats_file: String::new(),
             sim: SimConfig::default(),
             model: ModelParams::default(),
         }
@@ -62,22 +66,40 @@ impl Default for PlantBridgeParams {
 impl NodeParams for PlantBridgeParams {
     fn validate(&self) -> Result<(), String> {
         if self.mode != "sim" && self.mode != "hardware" {
-            return Err(format!("parameter `mode` = {} must be `sim` or `hardware`", self.mode));
+            return Err(format!(
+                "parameter `mode` = {} must be `sim` or `hardware`",
+                self.mode
+            ));
         }
         if !(self.rate.is_finite() && self.rate >= 1.0 && self.rate <= 5000.0) {
-            return Err(format!("parameter `rate` = {} is out of range: must be in [1, 5000] Hz", self.rate));
+            return Err(format!(
+                "parameter `rate` = {} is out of range: must be in [1, 5000] Hz",
+                self.rate
+            ));
         }
-        if !(self.lockstep_timeout.is_finite() && self.lockstep_timeout > 0.0 && self.lockstep_timeout <= 10.0) {
-            return Err(format!("parameter `lockstep_timeout` = {} must be in (0, 10] s", self.lockstep_timeout));
+        if !(self.lockstep_timeout.is_finite()
+            && self.lockstep_timeout > 0.0
+            && self.lockstep_timeout <= 10.0)
+        {
+            return Err(format!(
+                "parameter `lockstep_timeout` = {} must be in (0, 10] s",
+                self.lockstep_timeout
+            ));
         }
         if self.command_timeout_periods == 0 {
             return Err("parameter `command_timeout_periods` = 0 must be >= 1".into());
         }
         if self.sim.substeps == 0 || self.sim.substeps > 1000 {
-            return Err(format!("parameter `sim.substeps` = {} must be in [1, 1000]", self.sim.substeps));
+            return Err(format!(
+                "parameter `sim.substeps` = {} must be in [1, 1000]",
+                self.sim.substeps
+            ));
         }
         if !(self.sim.motor_limit.is_finite() && self.sim.motor_limit >= 0.0) {
-            return Err(format!("parameter `sim.motor_limit` = {} must be finite and >= 0", self.sim.motor_limit));
+            return Err(format!(
+                "parameter `sim.motor_limit` = {} must be finite and >= 0",
+                self.sim.motor_limit
+            ));
         }
         for (k, v) in [
             ("sim.noise.angle_std", self.sim.noise.angle_std),
@@ -90,8 +112,13 @@ impl NodeParams for PlantBridgeParams {
             }
         }
         let p = &self.model.pam;
-        if !(self.sim.initial_pressure >= p.regulator_min && self.sim.initial_pressure <= p.regulator_max) {
-            return Err(format!("parameter `sim.initial_pressure` = {} is outside the regulator range", self.sim.initial_pressure));
+        if !(self.sim.initial_pressure >= p.regulator_min
+            && self.sim.initial_pressure <= p.regulator_max)
+        {
+            return Err(format!(
+                "parameter `sim.initial_pressure` = {} is outside the regulator range",
+                self.sim.initial_pressure
+            ));
         }
         self.model.validate().map_err(|e| format!("model.{e}"))
     }
@@ -109,7 +136,8 @@ fn stamp_ns(h: &Header) -> i64 {
 }
 
 pub async fn run() -> Result<(), NodeError> {
-    let mut rn = RosNode::<PlantBridgeParams>::start("plant_bridge", "/pe_arm").map_err(NodeError::Config)?;
+    let mut rn = RosNode::<PlantBridgeParams>::start("plant_bridge", "/pe_arm")
+        .map_err(NodeError::Config)?;
     let params = rn.params();
     if params.mode == "hardware" {
         return Err(NodeError::Config(
@@ -117,11 +145,21 @@ pub async fn run() -> Result<(), NodeError> {
         ));
     }
     let cfg = |e: String| NodeError::Config(e);
-    let js_pub = rn.publisher::<JointState>("joint_states", qos::reliable(10)).map_err(cfg)?;
-    let pam_pub = rn.publisher::<PamState>("pam/state", qos::reliable(10)).map_err(cfg)?;
-    let clock_pub = rn.publisher::<Clock>("/clock", qos::reliable(1)).map_err(cfg)?;
-    let pcmd_sub = rn.subscription::<PressureCommand>("pam/pressure_command", qos::reliable(10)).map_err(cfg)?;
-    let mcmd_sub = rn.subscription::<MotorCommand>("motor/torque_command", qos::reliable(10)).map_err(cfg)?;
+    let js_pub = rn
+        .publisher::<JointState>("joint_states", qos::reliable(10))
+        .map_err(cfg)?;
+    let pam_pub = rn
+        .publisher::<PamState>("pam/state", qos::reliable(10))
+        .map_err(cfg)?;
+    let clock_pub = rn
+        .publisher::<Clock>("/clock", qos::reliable(1))
+        .map_err(cfg)?;
+    let pcmd_sub = rn
+        .subscription::<PressureCommand>("pam/pressure_command", qos::reliable(10))
+        .map_err(cfg)?;
+    let mcmd_sub = rn
+        .subscription::<MotorCommand>("motor/torque_command", qos::reliable(10))
+        .map_err(cfg)?;
     let mut diag = rn.diagnostics().map_err(cfg)?;
     rn.spin().map_err(cfg)?;
     let log = rn.logger.clone();
@@ -132,21 +170,36 @@ pub async fn run() -> Result<(), NodeError> {
     log.info(&format!(
         "simulated arm at {} Hz, {}",
         params.rate,
-        if params.lockstep { "lockstep" } else { "real time" }
+        if params.lockstep {
+            "lockstep"
+        } else {
+            "real time"
+        }
     ));
     let mut pcmds = Box::pin(pcmd_sub.async_stream());
     let mut mcmds = Box::pin(mcmd_sub.async_stream());
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
     let mut ticker = tokio::time::interval(Duration::from_secs_f64(dt));
-    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    // Burst: after a stall the plant catches up, so plant time keeps pace with the wall clock.
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
 
     let (mut pressure, mut motor): (Option<Latest>, Option<Latest>) = (None, None);
+    // Timing: from publishing a joint state to holding both commands answering it, and the
+    // start-to-start period of the steps.
+    let mut latencies_us: Vec<f64> = Vec::new();
+    let mut periods_us: Vec<f64> = Vec::new();
+    let mut last_start: Option<std::time::Instant> = None;
     let mut rejected: u64 = 0;
     let mut lockstep_timeouts: u64 = 0;
-    let mut last_problem = String::new();
+    // Rejections since the last diagnostic report.
+    let (mut rejected_p, mut rejected_m) = (false, false);
+    let mut last_rejected = String::new();
     let mut step: i64 = 0;
-    let reg = (params.model.pam.regulator_min, params.model.pam.regulator_max);
+    let reg = (
+        params.model.pam.regulator_min,
+        params.model.pam.regulator_max,
+    );
     let motor_limit = params.sim.motor_limit;
     'run: loop {
         let t = step as f64 * dt;
@@ -155,6 +208,11 @@ pub async fn run() -> Result<(), NodeError> {
             Ok(m) => m,
             Err(e) => return Err(NodeError::Runtime(format!("plant: {e}"))),
         };
+        let step_start = std::time::Instant::now();
+        if let Some(prev) = last_start {
+            periods_us.push((step_start - prev).as_secs_f64() * 1e6);
+        }
+        last_start = Some(step_start);
         let header = Header::at(ros2_client::builtin_interfaces::Time::from_nanos(now_ns));
         let _ = pam_pub.publish(PamState {
             header: header.clone(),
@@ -177,9 +235,17 @@ pub async fn run() -> Result<(), NodeError> {
 
         // Gather commands until this step's arrive (lockstep) or the next tick (real time).
         let mut timed_out = false;
-        let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(params.lockstep_timeout);
+        let mut answered = false;
+        let published = std::time::Instant::now();
+        let deadline =
+            tokio::time::Instant::now() + Duration::from_secs_f64(params.lockstep_timeout);
         loop {
-            let have_both = pressure.is_some_and(|c| c.step == step) && motor.is_some_and(|c| c.step == step);
+            let have_both =
+                pressure.is_some_and(|c| c.step == step) && motor.is_some_and(|c| c.step == step);
+            if have_both && !answered {
+                answered = true;
+                latencies_us.push(published.elapsed().as_secs_f64() * 1e6);
+            }
             if params.lockstep && have_both {
                 break;
             }
@@ -196,8 +262,11 @@ pub async fn run() -> Result<(), NodeError> {
                         pressure = Some(Latest { value: c.pressure, step: stamp_ns(&c.header) / dt_ns.max(1) });
                     } else {
                         rejected += 1;
-                        last_problem = format!("rejected pressure command {} MPa (outside [{}, {}] or not finite)", c.pressure, reg.0, reg.1);
-                        log.warn(&last_problem);
+                        last_rejected = format!("pressure {} MPa", c.pressure);
+                        if !rejected_p {
+                            log.warn(&format!("rejected pressure command {} MPa: outside [{}, {}] or not finite", c.pressure, reg.0, reg.1));
+                        }
+                        rejected_p = true;
                     }
                 }
                 Some(Ok((c, _))) = mcmds.next() => {
@@ -206,8 +275,11 @@ pub async fn run() -> Result<(), NodeError> {
                         motor = Some(Latest { value: c.torque, step: stamp_ns(&c.header) / dt_ns.max(1) });
                     } else {
                         rejected += 1;
-                        last_problem = format!("rejected motor command {} N m (over the limit {motor_limit} or not finite)", c.torque);
-                        log.warn(&last_problem);
+                        last_rejected = format!("motor {} N m", c.torque);
+                        if !rejected_m {
+                            log.warn(&format!("rejected motor command {} N m: over the limit {motor_limit} or not finite", c.torque));
+                        }
+                        rejected_m = true;
                     }
                 }
             }
@@ -227,24 +299,61 @@ pub async fn run() -> Result<(), NodeError> {
             pressure: p.map_or(Command::SAFE.pressure, |c| c.value),
             motor_torque: mo.map_or(Command::SAFE.motor_torque, |c| c.value),
         };
-        let (level, message) = match (p.is_some(), mo.is_some()) {
-            (true, true) if last_problem.is_empty() => (DiagnosticStatus::OK, "running".to_string()),
-            (true, true) => (DiagnosticStatus::WARN, last_problem.clone()),
+        let (level, mut message) = match (p.is_some(), mo.is_some()) {
+            (true, true) => (DiagnosticStatus::OK, "running".to_string()),
             (false, false) if fresh(pressure).is_some() || fresh(motor).is_some() => (
                 DiagnosticStatus::WARN,
-                format!("{} commands stale: PAM vented, motor off", if fresh(pressure).is_none() { "pressure" } else { "motor" }),
+                format!(
+                    "{} commands stale: PAM vented, motor off",
+                    if fresh(pressure).is_none() {
+                        "pressure"
+                    } else {
+                        "motor"
+                    }
+                ),
             ),
-            (false, false) => (DiagnosticStatus::WARN, "no fresh commands: PAM vented, motor off".to_string()),
-            (false, true) => (DiagnosticStatus::WARN, "pressure commands stale: PAM vented".to_string()),
-            (true, false) => (DiagnosticStatus::WARN, "motor commands stale: motor off".to_string()),
+            (false, false) => (
+                DiagnosticStatus::WARN,
+                "no fresh commands: PAM vented, motor off".to_string(),
+            ),
+            (false, true) => (
+                DiagnosticStatus::WARN,
+                "pressure commands stale: PAM vented".to_string(),
+            ),
+            (true, false) => (
+                DiagnosticStatus::WARN,
+                "motor commands stale: motor off".to_string(),
+            ),
         };
-        diag.report(level, &message, &[
-            ("time", format!("{t:.3}")),
-            ("theta", format!("{:.4}", m.theta)),
-            ("rejected_commands", rejected.to_string()),
-            ("lockstep_timeouts", lockstep_timeouts.to_string()),
-        ], t);
-        last_problem.clear();
+        let level = if rejected_p || rejected_m {
+            let what = match (rejected_p, rejected_m) {
+                (true, true) => "rejected pressure and motor commands",
+                (true, false) => {
+                    "rejected pressure commands (outside the regulator range or not finite)"
+                }
+                _ => "rejected motor commands (over the motor limit or not finite)",
+            };
+            message = format!("{what}; {message}");
+            DiagnosticStatus::WARN
+        } else {
+            level
+        };
+        if diag.wants(level, &message) {
+            diag.report(
+                level,
+                &message,
+                &[
+                    ("time", format!("{t:.3}")),
+                    ("theta", format!("{:.4}", m.theta)),
+                    ("rejected_commands", rejected.to_string()),
+                    ("lockstep_timeouts", lockstep_timeouts.to_string()),
+                    ("last_rejected", last_rejected.clone()),
+                ],
+                t,
+            );
+            rejected_p = false;
+            rejected_m = false;
+        }
         if let Err(e) = plant.write(&cmd) {
             log.warn(&format!("plant refused a command: {e}"));
         }
@@ -257,6 +366,53 @@ pub async fn run() -> Result<(), NodeError> {
             tokio::task::yield_now().await;
         }
     }
+    let stats = timing_stats(&latencies_us, &periods_us, dt);
+    log.info(&format!("loop timing: {stats}"));
+    if !params.stats_file.is_empty() {
+        if let Err(e) = std::fs::write(&params.stats_file, stats.to_string()) {
+            log.warn(&format!("cannot write {}: {e}", params.stats_file));
+        }
+    }
     log.info("shutting down");
     Ok(())
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[i]
+}
+
+/// Latency percentiles and period jitter, as JSON.
+fn timing_stats(latencies_us: &[f64], periods_us: &[f64], dt: f64) -> serde_json::Value {
+    let mut l = latencies_us.to_vec();
+    l.sort_by(f64::total_cmp);
+    let mut p = periods_us.to_vec();
+    p.sort_by(f64::total_cmp);
+    let nominal = dt * 1e6;
+    let mean = if p.is_empty() {
+        f64::NAN
+    } else {
+        p.iter().sum::<f64>() / p.len() as f64
+    };
+    let std = if p.is_empty() {
+        f64::NAN
+    } else {
+        (p.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / p.len() as f64).sqrt()
+    };
+    let mut dev: Vec<f64> = p.iter().map(|x| (x - nominal).abs()).collect();
+    dev.sort_by(f64::total_cmp);
+    serde_json::json!({
+        "steps_answered": l.len(),
+        "latency_us_p50": percentile(&l, 0.5),
+        "latency_us_p99": percentile(&l, 0.99),
+        "latency_us_max": l.last().copied().unwrap_or(f64::NAN),
+        "period_us_nominal": nominal,
+        "period_us_mean": mean,
+        "period_us_std": std,
+        "period_jitter_us_p99": percentile(&dev, 0.99),
+        "period_jitter_us_max": dev.last().copied().unwrap_or(f64::NAN),
+    })
 }

@@ -54,10 +54,12 @@ pub enum ArgError {
 
 /// Splits `[node:]name:=value`.
 fn split_rule(flag: &str, rule: &str) -> Result<(Option<String>, String, String), ArgError> {
-    let (lhs, value) = rule.split_once(":=").ok_or_else(|| ArgError::NoAssignment {
-        flag: flag.to_string(),
-        value: rule.to_string(),
-    })?;
+    let (lhs, value) = rule
+        .split_once(":=")
+        .ok_or_else(|| ArgError::NoAssignment {
+            flag: flag.to_string(),
+            value: rule.to_string(),
+        })?;
     // `node:name` — but a name may itself start with `/` or `~` and never contains `:`.
     let (node, name) = match lhs.split_once(':') {
         Some((n, rest)) if !n.is_empty() => (Some(n.to_string()), rest.to_string()),
@@ -165,10 +167,24 @@ mod tests {
         .unwrap();
         assert_eq!(a.node_name.as_deref(), Some("plan2"));
         assert_eq!(a.namespace.as_deref(), Some("/arm2"));
-        assert_eq!(a.remaps[0], Remap { node: None, from: "joint_states".into(), to: "/js".into() });
+        assert_eq!(
+            a.remaps[0],
+            Remap {
+                node: None,
+                from: "joint_states".into(),
+                to: "/js".into()
+            }
+        );
         assert_eq!(a.remaps[1].node.as_deref(), Some("planner"));
         assert_eq!(a.remaps[1].from, "~/plan");
-        assert_eq!(a.params[1], ParamOverride { node: Some("planner".into()), name: "preset".into(), value: "paper-rad".into() });
+        assert_eq!(
+            a.params[1],
+            ParamOverride {
+                node: Some("planner".into()),
+                name: "preset".into(),
+                value: "paper-rad".into()
+            }
+        );
         assert_eq!(a.params_files.len(), 2);
         assert_eq!(a.log_level.as_deref(), Some("debug"));
         assert!(!a.rosout_logs);
@@ -179,10 +195,31 @@ mod tests {
 
     #[test]
     fn errors_name_the_argument() {
-        assert_eq!(parse("--ros-args -p kp").unwrap_err(), ArgError::NoAssignment { flag: "-p".into(), value: "kp".into() });
-        assert_eq!(parse("--ros-args -r").unwrap_err(), ArgError::MissingValue { flag: "-r".into() });
-        assert_eq!(parse("--ros-args --bogus").unwrap_err(), ArgError::Unknown("--bogus".into()));
-        assert!(matches!(parse("--ros-args --log-level loud"), Err(ArgError::BadLogLevel(_))));
-        assert_eq!(parse("--ros-args --log-level planner:=WARN").unwrap().log_level.as_deref(), Some("warn"));
+        assert_eq!(
+            parse("--ros-args -p kp").unwrap_err(),
+            ArgError::NoAssignment {
+                flag: "-p".into(),
+                value: "kp".into()
+            }
+        );
+        assert_eq!(
+            parse("--ros-args -r").unwrap_err(),
+            ArgError::MissingValue { flag: "-r".into() }
+        );
+        assert_eq!(
+            parse("--ros-args --bogus").unwrap_err(),
+            ArgError::Unknown("--bogus".into())
+        );
+        assert!(matches!(
+            parse("--ros-args --log-level loud"),
+            Err(ArgError::BadLogLevel(_))
+        ));
+        assert_eq!(
+            parse("--ros-args --log-level planner:=WARN")
+                .unwrap()
+                .log_level
+                .as_deref(),
+            Some("warn")
+        );
     }
 }

@@ -24,11 +24,22 @@ impl Diagnostics {
         }
     }
 
+    /// Whether a report of this status would be sent now (it changed, or a second passed);
+    /// lets a hot loop skip formatting the values.
+    pub fn wants(&self, level: u8, message: &str) -> bool {
+        let changed = self
+            .last
+            .as_ref()
+            .is_none_or(|(l, m)| *l != level || m != message);
+        changed
+            || self
+                .last_sent
+                .is_none_or(|t| t.elapsed() >= Duration::from_secs(1))
+    }
+
     /// Reports the status; sends it if it changed or a second has passed.
     pub fn report(&mut self, level: u8, message: &str, values: &[(&str, String)], stamp: f64) {
-        let changed = self.last.as_ref().is_none_or(|(l, m)| *l != level || m != message);
-        let due = self.last_sent.is_none_or(|t| t.elapsed() >= Duration::from_secs(1));
-        if !changed && !due {
+        if !self.wants(level, message) {
             return;
         }
         let msg = DiagnosticArray {

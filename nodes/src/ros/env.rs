@@ -57,7 +57,8 @@ impl RosEnv {
                 })
             }
         };
-        let cyclone_services = get("RMW_IMPLEMENTATION").is_some_and(|v| v.trim() == "rmw_cyclonedds_cpp");
+        let cyclone_services =
+            get("RMW_IMPLEMENTATION").is_some_and(|v| v.trim() == "rmw_cyclonedds_cpp");
         Ok(Self {
             domain_id,
             localhost_only,
@@ -81,7 +82,9 @@ impl RosEnv {
         if self.localhost_only {
             b = b.with_only_networks([std::net::Ipv4Addr::LOCALHOST]);
         }
-        let dp = b.build().map_err(|e| format!("cannot create the DDS participant: {e:?}"))?;
+        let dp = b
+            .build()
+            .map_err(|e| format!("cannot create the DDS participant: {e:?}"))?;
         ros2_client::Context::from_domain_participant(dp)
             .map_err(|e| format!("cannot create the ROS 2 context: {e:?}"))
     }
@@ -92,21 +95,51 @@ mod tests {
     use super::*;
 
     fn env(pairs: &[(&str, &str)]) -> Result<RosEnv, EnvError> {
-        let pairs: Vec<(String, String)> = pairs.iter().map(|(a, b)| (a.to_string(), b.to_string())).collect();
+        let pairs: Vec<(String, String)> = pairs
+            .iter()
+            .map(|(a, b)| (a.to_string(), b.to_string()))
+            .collect();
         RosEnv::from_lookup(|k| pairs.iter().find(|(a, _)| a == k).map(|(_, b)| b.clone()))
     }
 
     #[test]
     fn conventions() {
         let d = env(&[]).unwrap();
-        assert_eq!((d.domain_id, d.localhost_only, d.cyclone_services), (0, false, false));
+        assert_eq!(
+            (d.domain_id, d.localhost_only, d.cyclone_services),
+            (0, false, false)
+        );
         assert_eq!(env(&[("ROS_DOMAIN_ID", "42")]).unwrap().domain_id, 42);
-        assert!(env(&[("ROS_DOMAIN_ID", "300")]).unwrap_err().to_string().contains("ROS_DOMAIN_ID"));
+        assert!(env(&[("ROS_DOMAIN_ID", "300")])
+            .unwrap_err()
+            .to_string()
+            .contains("ROS_DOMAIN_ID"));
         assert!(env(&[("ROS_LOCALHOST_ONLY", "1")]).unwrap().localhost_only);
-        assert!(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "localhost")]).unwrap().localhost_only);
-        assert!(!env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET"), ("ROS_LOCALHOST_ONLY", "1")]).unwrap().localhost_only);
+        assert!(
+            env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "localhost")])
+                .unwrap()
+                .localhost_only
+        );
+        assert!(
+            !env(&[
+                ("ROS_AUTOMATIC_DISCOVERY_RANGE", "SUBNET"),
+                ("ROS_LOCALHOST_ONLY", "1")
+            ])
+            .unwrap()
+            .localhost_only
+        );
         assert!(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "moon")]).is_err());
-        assert_eq!(env(&[("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")]).unwrap().service_mapping(), ServiceMapping::Cyclone);
-        assert_eq!(env(&[("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")]).unwrap().service_mapping(), ServiceMapping::Enhanced);
+        assert_eq!(
+            env(&[("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")])
+                .unwrap()
+                .service_mapping(),
+            ServiceMapping::Cyclone
+        );
+        assert_eq!(
+            env(&[("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")])
+                .unwrap()
+                .service_mapping(),
+            ServiceMapping::Enhanced
+        );
     }
 }

@@ -36,7 +36,9 @@ pub fn check_absolute(name: &str) -> Result<(), NameError> {
     if name == "/" {
         return Ok(());
     }
-    let rest = name.strip_prefix('/').ok_or_else(|| err("must start with `/`"))?;
+    let rest = name
+        .strip_prefix('/')
+        .ok_or_else(|| err("must start with `/`"))?;
     if rest.split('/').all(valid_token) {
         Ok(())
     } else {
@@ -46,8 +48,15 @@ pub fn check_absolute(name: &str) -> Result<(), NameError> {
 
 impl NameResolver {
     /// The node's name and namespace (`__node`/`__ns` override the defaults).
-    pub fn new(default_node: &str, default_namespace: &str, args: &RosArgs) -> Result<Self, NameError> {
-        let node = args.node_name.clone().unwrap_or_else(|| default_node.to_string());
+    pub fn new(
+        default_node: &str,
+        default_namespace: &str,
+        args: &RosArgs,
+    ) -> Result<Self, NameError> {
+        let node = args
+            .node_name
+            .clone()
+            .unwrap_or_else(|| default_node.to_string());
         let mut namespace = args
             .namespace
             .clone()

@@ -17,7 +17,9 @@ use std::path::Path;
 pub type Flat = BTreeMap<String, Value>;
 
 /// A node's parameter struct.
-pub trait NodeParams: Serialize + DeserializeOwned + Default + Clone + Send + Sync + 'static {
+pub trait NodeParams:
+    Serialize + DeserializeOwned + Default + Clone + Send + Sync + 'static
+{
     /// Checks every value; the message names the key and the allowed range.
     fn validate(&self) -> Result<(), String>;
 }
@@ -46,9 +48,16 @@ pub fn flatten(prefix: &str, value: &Value, out: &mut Flat) {
             for (k, v) in m {
                 let key = match k {
                     Value::String(s) => s.clone(),
-                    other => serde_yaml::to_string(other).unwrap_or_default().trim().to_string(),
+                    other => serde_yaml::to_string(other)
+                        .unwrap_or_default()
+                        .trim()
+                        .to_string(),
                 };
-                let name = if prefix.is_empty() { key } else { format!("{prefix}.{key}") };
+                let name = if prefix.is_empty() {
+                    key
+                } else {
+                    format!("{prefix}.{key}")
+                };
                 flatten(&name, v, out);
             }
         }
@@ -81,13 +90,18 @@ pub fn unflatten(flat: &Flat) -> Value {
 /// The flat defaults of `P`.
 pub fn defaults<P: NodeParams>() -> Flat {
     let mut flat = Flat::new();
-    flatten("", &serde_yaml::to_value(P::default()).expect("params serialize"), &mut flat);
+    flatten(
+        "",
+        &serde_yaml::to_value(P::default()).expect("params serialize"),
+        &mut flat,
+    );
     flat
 }
 
 /// Builds `P` from flat values, checking every key and value.
 pub fn build<P: NodeParams>(flat: &Flat) -> Result<P, ParamError> {
-    let p: P = serde_yaml::from_value(unflatten(flat)).map_err(|e| ParamError::Invalid(e.to_string()))?;
+    let p: P =
+        serde_yaml::from_value(unflatten(flat)).map_err(|e| ParamError::Invalid(e.to_string()))?;
     p.validate().map_err(ParamError::Invalid)?;
     Ok(p)
 }
@@ -137,7 +151,12 @@ pub fn overlay(flat: &mut Flat, key: &str, value: Value, origin: &str) -> Result
 
 /// The `ros__parameters` of every entry of a params file that applies to the node, in file
 /// order (`/**`, `/**/name`, `name`, `/ns/name`).
-pub fn params_file_entries(text: &str, path: &Path, fq_node: &str, node: &str) -> Result<Vec<Flat>, ParamError> {
+pub fn params_file_entries(
+    text: &str,
+    path: &Path,
+    fq_node: &str,
+    node: &str,
+) -> Result<Vec<Flat>, ParamError> {
     let file_err = |message: String| ParamError::File {
         path: path.display().to_string(),
         message,
@@ -148,12 +167,16 @@ pub fn params_file_entries(text: &str, path: &Path, fq_node: &str, node: &str) -
         .ok_or_else(|| file_err("the top level must be a mapping of node names".into()))?;
     let mut out = vec![];
     for (k, v) in top {
-        let key = k.as_str().ok_or_else(|| file_err("node keys must be strings".into()))?;
+        let key = k
+            .as_str()
+            .ok_or_else(|| file_err("node keys must be strings".into()))?;
         let applies = key == "/**"
             || key == node
             || key == fq_node
             || key.strip_prefix("/**/").is_some_and(|n| n == node)
-            || key.strip_prefix('/').is_some_and(|k| k == fq_node.trim_start_matches('/'));
+            || key
+                .strip_prefix('/')
+                .is_some_and(|k| k == fq_node.trim_start_matches('/'));
         if !applies {
             continue;
         }
@@ -171,14 +194,23 @@ pub fn params_file_entries(text: &str, path: &Path, fq_node: &str, node: &str) -
 pub fn to_parameter_value(v: &Value) -> Option<ParameterValue> {
     Some(match v {
         Value::Bool(b) => ParameterValue::Boolean(*b),
-        Value::Number(n) if n.is_i64() || n.is_u64() => ParameterValue::Integer(n.as_i64().unwrap_or(i64::MAX)),
+        Value::Number(n) if n.is_i64() || n.is_u64() => {
+            ParameterValue::Integer(n.as_i64().unwrap_or(i64::MAX))
+        }
         Value::Number(n) => ParameterValue::Double(n.as_f64().unwrap_or(f64::NAN)),
         Value::String(s) => ParameterValue::String(s.clone()),
-        Value::Sequence(items) if items.iter().all(|i| i.is_f64() || i.is_i64()) && !items.is_empty() => {
+        Value::Sequence(items)
+            if items.iter().all(|i| i.is_f64() || i.is_i64()) && !items.is_empty() =>
+        {
             ParameterValue::DoubleArray(items.iter().filter_map(|i| i.as_f64()).collect())
         }
         Value::Sequence(items) if items.iter().all(|i| i.is_string()) => {
-            ParameterValue::StringArray(items.iter().filter_map(|i| i.as_str().map(String::from)).collect())
+            ParameterValue::StringArray(
+                items
+                    .iter()
+                    .filter_map(|i| i.as_str().map(String::from))
+                    .collect(),
+            )
         }
         _ => return None,
     })
@@ -192,11 +224,21 @@ pub fn from_parameter_value(p: &ParameterValue) -> Value {
         ParameterValue::Integer(i) => Value::Number((*i).into()),
         ParameterValue::Double(d) => Value::Number((*d).into()),
         ParameterValue::String(s) => Value::String(s.clone()),
-        ParameterValue::DoubleArray(v) => Value::Sequence(v.iter().map(|d| Value::Number((*d).into())).collect()),
-        ParameterValue::IntegerArray(v) => Value::Sequence(v.iter().map(|d| Value::Number((*d).into())).collect()),
-        ParameterValue::BooleanArray(v) => Value::Sequence(v.iter().map(|d| Value::Bool(*d)).collect()),
-        ParameterValue::StringArray(v) => Value::Sequence(v.iter().map(|d| Value::String(d.clone())).collect()),
-        ParameterValue::ByteArray(v) => Value::Sequence(v.iter().map(|d| Value::Number((*d).into())).collect()),
+        ParameterValue::DoubleArray(v) => {
+            Value::Sequence(v.iter().map(|d| Value::Number((*d).into())).collect())
+        }
+        ParameterValue::IntegerArray(v) => {
+            Value::Sequence(v.iter().map(|d| Value::Number((*d).into())).collect())
+        }
+        ParameterValue::BooleanArray(v) => {
+            Value::Sequence(v.iter().map(|d| Value::Bool(*d)).collect())
+        }
+        ParameterValue::StringArray(v) => {
+            Value::Sequence(v.iter().map(|d| Value::String(d.clone())).collect())
+        }
+        ParameterValue::ByteArray(v) => {
+            Value::Sequence(v.iter().map(|d| Value::Number((*d).into())).collect())
+        }
     }
 }
 
@@ -258,12 +300,19 @@ mod tests {
     }
     impl Default for Inner {
         fn default() -> Self {
-            Self { kp: 1.0, name: "x".into() }
+            Self {
+                kp: 1.0,
+                name: "x".into(),
+            }
         }
     }
     impl Default for P {
         fn default() -> Self {
-            Self { rate: 250.0, lockstep: false, pi: Inner::default() }
+            Self {
+                rate: 250.0,
+                lockstep: false,
+                pi: Inner::default(),
+            }
         }
     }
     impl NodeParams for P {
@@ -285,24 +334,51 @@ mod tests {
             "/**:\n  ros__parameters:\n    rate: 100.0\n    use_sim_time: true\nother:\n  ros__parameters:\n    rate: 1.0\n/pe_arm/plant:\n  ros__parameters:\n    pi:\n      kp: 3.5\n",
         )
         .unwrap();
-        let (p, flat) = load::<P>(&[f.clone()], &[("lockstep".into(), "true".into())], "/pe_arm/plant", "plant").unwrap();
-        assert_eq!(p, P { rate: 100.0, lockstep: true, pi: Inner { kp: 3.5, name: "x".into() } });
+        let (p, flat) = load::<P>(
+            std::slice::from_ref(&f),
+            &[("lockstep".into(), "true".into())],
+            "/pe_arm/plant",
+            "plant",
+        )
+        .unwrap();
+        assert_eq!(
+            p,
+            P {
+                rate: 100.0,
+                lockstep: true,
+                pi: Inner {
+                    kp: 3.5,
+                    name: "x".into()
+                }
+            }
+        );
         assert_eq!(flat["pi.kp"], Value::from(3.5));
         // Unknown key, naming it and the file.
         std::fs::write(&f, "plant:\n  ros__parameters:\n    pi:\n      kq: 1.0\n").unwrap();
-        let e = load::<P>(&[f.clone()], &[], "/pe_arm/plant", "plant").unwrap_err().to_string();
+        let e = load::<P>(std::slice::from_ref(&f), &[], "/pe_arm/plant", "plant")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("pi.kq") && e.contains("p.yaml"), "{e}");
         // Out of range.
-        let e = load::<P>(&[], &[("rate".into(), "-1".into())], "/n", "n").unwrap_err().to_string();
+        let e = load::<P>(&[], &[("rate".into(), "-1".into())], "/n", "n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("rate") && e.contains("-1"), "{e}");
         // A wrong type names the field.
-        let e = load::<P>(&[], &[("lockstep".into(), "maybe".into())], "/n", "n").unwrap_err().to_string();
+        let e = load::<P>(&[], &[("lockstep".into(), "maybe".into())], "/n", "n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("lockstep"), "{e}");
     }
 
     #[test]
     fn parameter_values_round_trip() {
-        for v in [Value::from(1.5), Value::from(true), Value::from("s"), Value::from(3)] {
+        for v in [
+            Value::from(1.5),
+            Value::from(true),
+            Value::from("s"),
+            Value::from(3),
+        ] {
             let p = to_parameter_value(&v).unwrap();
             assert_eq!(from_parameter_value(&p), v);
         }

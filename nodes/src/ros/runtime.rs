@@ -99,8 +99,13 @@ impl<P: NodeParams> RosNode<P> {
     }
 
     /// Starts the node from parsed arguments.
-    pub fn start_with(default_node: &str, default_namespace: &str, args: &RosArgs) -> Result<Self, String> {
-        let names = NameResolver::new(default_node, default_namespace, args).map_err(|e| e.to_string())?;
+    pub fn start_with(
+        default_node: &str,
+        default_namespace: &str,
+        args: &RosArgs,
+    ) -> Result<Self, String> {
+        let names =
+            NameResolver::new(default_node, default_namespace, args).map_err(|e| e.to_string())?;
         let env = RosEnv::from_env().map_err(|e| e.to_string())?;
         let overrides: Vec<(String, String)> = args
             .params_for(&names.node)
@@ -108,7 +113,8 @@ impl<P: NodeParams> RosNode<P> {
             .collect();
         let fqn = names.fully_qualified_node();
         let (initial, flat): (P, Flat) =
-            params::load(&args.params_files, &overrides, &fqn, &names.node).map_err(|e| e.to_string())?;
+            params::load(&args.params_files, &overrides, &fqn, &names.node)
+                .map_err(|e| e.to_string())?;
         let use_sim_time = overrides
             .iter()
             .find(|(k, _)| k == "use_sim_time")
@@ -125,12 +131,17 @@ impl<P: NodeParams> RosNode<P> {
                 options = options.declare_parameter(k, pv);
             }
         }
-        let candidate = |flat: &Mutex<Flat>, name: &str, value: &ParameterValue| -> Result<(Flat, P), String> {
-            let mut f = flat.lock().map_err(|_| "parameter store poisoned".to_string())?.clone();
-            params::overlay(&mut f, name, params::from_parameter_value(value), "").map_err(|e| e.to_string())?;
-            let p = params::build::<P>(&f).map_err(|e| e.to_string())?;
-            Ok((f, p))
-        };
+        let candidate =
+            |flat: &Mutex<Flat>, name: &str, value: &ParameterValue| -> Result<(Flat, P), String> {
+                let mut f = flat
+                    .lock()
+                    .map_err(|_| "parameter store poisoned".to_string())?
+                    .clone();
+                params::overlay(&mut f, name, params::from_parameter_value(value), "")
+                    .map_err(|e| e.to_string())?;
+                let p = params::build::<P>(&f).map_err(|e| e.to_string())?;
+                Ok((f, p))
+            };
         let vflat = Arc::clone(&flat);
         let options = options.parameter_validator(Box::new(move |name, value| {
             candidate(&vflat, name, value).map(|_| ())
@@ -138,13 +149,18 @@ impl<P: NodeParams> RosNode<P> {
         let (sflat, sparams) = (Arc::clone(&flat), Arc::clone(&shared));
         let options = options.parameter_set_action(Box::new(move |name, value| {
             let (f, p) = candidate(&sflat, name, value)?;
-            *sflat.lock().map_err(|_| "parameter store poisoned".to_string())? = f;
-            *sparams.write().map_err(|_| "parameters poisoned".to_string())? = p;
+            *sflat
+                .lock()
+                .map_err(|_| "parameter store poisoned".to_string())? = f;
+            *sparams
+                .write()
+                .map_err(|_| "parameters poisoned".to_string())? = p;
             Ok(())
         }));
 
         let context = env.context()?;
-        let node_name = NodeName::new(&names.namespace, &names.node).map_err(|e| format!("node name: {e:?}"))?;
+        let node_name = NodeName::new(&names.namespace, &names.node)
+            .map_err(|e| format!("node name: {e:?}"))?;
         let node = context
             .new_node(node_name, options)
             .map_err(|e| format!("cannot create node {fqn}: {e:?}"))?;
@@ -254,8 +270,12 @@ impl<P: NodeParams> RosNode<P> {
 
     /// The `/diagnostics` reporter of this node.
     pub fn diagnostics(&mut self) -> Result<super::diagnostics::Diagnostics, String> {
-        let p = self.publisher::<pe_hybrid_msgs::DiagnosticArray>("/diagnostics", qos::reliable(10))?;
-        Ok(super::diagnostics::Diagnostics::new(p, &self.names.fully_qualified_node()))
+        let p =
+            self.publisher::<pe_hybrid_msgs::DiagnosticArray>("/diagnostics", qos::reliable(10))?;
+        Ok(super::diagnostics::Diagnostics::new(
+            p,
+            &self.names.fully_qualified_node(),
+        ))
     }
 }
 

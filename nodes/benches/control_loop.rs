@@ -1,0 +1,93 @@
+//! The control loop over DDS on loopback, as a benchmark that prints its figures: the latency
+//! from the plant bridge publishing a joint state to its holding both commands computed from
+//! it (p50, p99, max), and the jitter of the 250 Hz period, over a real-time run.
+//!
+//! `cargo bench -p pe_hybrid_nodes --bench control_loop [-- SECONDS]`. Needs root (or
+//! unprivileged user namespaces): it runs every node in a private network namespace that has
+//! only loopback.
+
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+fn main() {
+    let seconds: f64 = std::env::args()
+        .skip(1)
+        .find_map(|a| a.parse().ok())
+        .unwrap_or(20.0);
+    if std::env::var_os("PE_HYBRID_NETNS").is_none() {
+        // Re-run inside a loopback-only network namespace.
+        let me = std::env::current_exe().expect("own path");
+        let status = Command::new("unshare")
+            .args([
+                "--net",
+                "--map-root-user",
+                "--",
+                "sh",
+                "-c",
+                "ip link set lo up && exec \"$0\" \"$@\"",
+            ])
+            .arg(&me)
+            .arg(seconds.to_string())
+            .env("PE_HYBRID_NETNS", "1")
+            .status()
+            .expect("unshare runs");
+        std::process::exit(status.code().unwrap_or(1));
+    }
+    let params = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../params/pe_arm.yaml");
+    let stats = std::env::temp_dir().join(format!("pe_hybrid_loop_{}.json", std::process::id()));
+    let node = |exe: &str, extra: &[String]| {
+        Command::new(exe)
+            .env("ROS_DOMAIN_ID", "61")
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .arg("--ros-args")
+            .arg("--params-file")
+            .arg(&params)
+            .args(extra)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("node starts")
+    };
+    let mut controllers = vec![
+        node(env!("CARGO_BIN_EXE_pam_converter"), &[]),
+        node(env!("CARGO_BIN_EXE_motor_stabilizer"), &[]),
+    ];
+    std::thread::sleep(Duration::from_secs(2));
+    let mut plant = node(
+        env!("CARGO_BIN_EXE_plant_bridge"),
+        &["-p".into(), format!("stats_file:={}", stats.display())],
+    );
+    std::thread::sleep(Duration::from_secs_f64(seconds));
+    let _ = Command::new("kill")
+        .args(["-INT", &plant.id().to_string()])
+        .status();
+    let _ = plant.wait();
+    for c in &mut controllers {
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+    let text = std::fs::read_to_string(&stats).expect("the plant bridge wrote its figures");
+    let v: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+    let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    println!("control loop over DDS (loopback), real time at 250 Hz, {seconds} s:");
+    println!(
+        "  steps answered by both controllers: {}",
+        v["steps_answered"]
+    );
+    println!(
+        "  joint state -> both commands: p50 {:.0} us, p99 {:.0} us, max {:.0} us",
+        f("latency_us_p50"),
+        f("latency_us_p99"),
+        f("latency_us_max")
+    );
+    println!(
+        "  period: mean {:.1} us (nominal {:.0}), std {:.1} us, |jitter| p99 {:.0} us, max {:.0} us",
+        f("period_us_mean"),
+        f("period_us_nominal"),
+        f("period_us_std"),
+        f("period_jitter_us_p99"),
+        f("period_jitter_us_max")
+    );
+    let _ = std::fs::remove_file(&stats);
+}

@@ -1,0 +1,114 @@
+#!/usr/bin/env bash
+# Wire interoperability of the pe_hybrid nodes with an independent DDS implementation
+# (Eclipse Cyclone DDS, Python binding; see peer.py). Starts the four nodes in real time,
+# then checks, from the Cyclone side:
+#   joint_states      /pe_arm/joint_states arrives at 250 Hz +-5% over 4 s and decodes
+#   plan_swing        the planner answers a swing request over the rmw_cyclonedds service
+#                     mapping, and its trajectory (transient local) has the reply's plan_id
+#   bad_task_then_ok  an unknown task gets success=false naming `task`; a good request after
+#                     it is still answered
+#
+#   tests/interop/run_interop.sh [BIN_DIR] [PYTHON]
+# BIN_DIR defaults to $PE_BIN_DIR, then target/release; PYTHON (with cyclonedds==11.0.1) to
+# $PYTHON, then .venv/bin/python. Everything runs in a private network namespace with only lo
+# (made here with unshare -n when needed). Exit code 0 only if every check passes.
+set -uo pipefail
+HERE=$(cd "$(dirname "$0")" && pwd)
+ROOT=$(cd "$HERE/../.." && pwd)
+BIN=${1:-${PE_BIN_DIR:-$ROOT/target/release}}
+PY=${2:-${PYTHON:-$ROOT/.venv/bin/python}}
+BIN=$(cd "$BIN" 2>/dev/null && pwd) || { echo "error: no binary directory ${1:-${PE_BIN_DIR:-$ROOT/target/release}}" >&2; exit 2; }
+
+# --- loopback-only network namespace ----------------------------------------------------------
+only_lo() { [ "$(ip -o link show | awk -F': ' '{sub(/@.*/, "", $2); print $2}' | sort -u | tr '\n' ' ')" = "lo " ]; }
+if ! only_lo; then
+  [ -z "${PE_INTEROP_NETNS:-}" ] || { echo "error: still see interfaces other than lo after unshare" >&2; exit 2; }
+  ns=(unshare --net); [ "$(id -u)" -eq 0 ] || ns=(unshare --map-root-user --net)
+  exec env PE_INTEROP_NETNS=1 "${ns[@]}" -- bash -c 'ip link set lo up && exec bash "$0" "$@"' "$0" "$BIN" "$PY"
+fi
+ip link set lo up 2>/dev/null || true
+
+for n in planner plant_bridge pam_converter motor_stabilizer; do
+  [ -x "$BIN/$n" ] || { echo "error: $BIN/$n is missing" >&2; exit 2; }
+done
+"$PY" -c 'import cyclonedds' 2>/dev/null || { echo "error: $PY cannot import cyclonedds" >&2; exit 2; }
+
+# --- the suite, real time ----------------------------------------------------------------------
+export ROS_DOMAIN_ID=17 RMW_IMPLEMENTATION=rmw_cyclonedds_cpp ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+LOGS=$(mktemp -d /tmp/pe_interop.XXXXXX)
+declare -A PID
+for n in plant_bridge pam_converter motor_stabilizer planner; do
+  "$BIN/$n" --ros-args --params-file "$ROOT/params/pe_arm.yaml" > "$LOGS/$n.log" 2>&1 &
+  PID[$n]=$!
+done
+stop_nodes() {
+  for n in "${!PID[@]}"; do kill -INT "${PID[$n]}" 2>/dev/null; done
+  for _ in $(seq 30); do
+    alive=0; for n in "${!PID[@]}"; do kill -0 "${PID[$n]}" 2>/dev/null && alive=1; done
+    ((alive)) || break; sleep 0.1
+  done
+  for n in "${!PID[@]}"; do kill -KILL "${PID[$n]}" 2>/dev/null; done
+  wait 2>/dev/null
+}
+trap stop_nodes EXIT
+sleep 2
+
+# --- checks ------------------------------------------------------------------------------------
+passed=0 failed=0
+peer() { (cd "$HERE" && "$PY" peer.py "$@" 2>>"$LOGS/peer.err"); }
+# verdict JSON CODE: runs CODE with r = the parsed JSON line; need(cond, msg) records failures.
+verdict() {
+  "$PY" - "$1" "$2" <<'EOF'
+import json, sys
+bad = []
+def need(cond, msg):
+    cond or bad.append(msg)
+try:
+    r = json.loads(sys.argv[1])
+except ValueError:
+    print("peer.py printed no JSON: %r" % sys.argv[1][-200:]); sys.exit()
+exec(sys.argv[2])
+print("; ".join(bad))
+EOF
+}
+join() { local out="" x; for x in "$@"; do [ -z "$x" ] || out="${out:+$out; }$x"; done; printf '%s' "$out"; }
+dead_nodes() { local d=() n; for n in "${!PID[@]}"; do kill -0 "${PID[$n]}" 2>/dev/null || d+=("node $n exited"); done; join "${d[@]}"; }
+report() {  # report NAME REASON DETAIL...: one line of verdict, then the peer's JSON lines
+  local name=$1 reason; reason=$(join "$2" "$(dead_nodes)"); shift 2
+  if [ -z "$reason" ]; then echo "ok $name"; passed=$((passed + 1))
+  else echo "FAIL $name: $reason"; failed=$((failed + 1)); fi
+  for d in "$@"; do echo "    $d"; done
+}
+
+# (a) joint states: rate and decoding
+out=$(peer joint-states --seconds 4)
+report joint_states "$(verdict "$out" '
+need(r["samples"] > 0, "no samples")
+need(abs(r["rate_hz"] - 250.0) <= 12.5, "rate %s Hz (publisher side %s Hz) not within 250 Hz +-5%%"
+     % (r["rate_hz"], r.get("source_rate_hz")))
+need(r["names"] == ["knee"], "names %s" % r["names"])
+need(r["decode_errors"] == 0, "%s samples did not decode as a knee joint state" % r["decode_errors"])')" "$out"
+
+# (b) swing plan over the Cyclone-mapped service, and its trajectory
+SWING_OK='
+need(r.get("success") is True, "no success: %s" % (r.get("message") or r.get("error")))
+need(r.get("n_steps") == 2500, "n_steps %s != 2500" % r.get("n_steps"))
+need(r.get("trajectory_received") is True, "no trajectory with plan_id %s" % r.get("plan_id"))
+need(r.get("trajectory_len") == 2500 and r.get("gains_len") == 15000 and r.get("arrays_same_len"),
+     "trajectory has %s steps / %s gains (arrays of equal length: %s)"
+     % (r.get("trajectory_len"), r.get("gains_len"), r.get("arrays_same_len")))'
+out=$(peer plan --task swing --freq 2)
+report plan_swing "$(verdict "$out" "$SWING_OK")" "$out"
+
+# (c) an unknown task is refused, naming the field; the planner still serves afterwards
+bad=$(peer plan --task jump)
+good=$(peer plan --task swing --freq 2)
+r1=$(verdict "$bad" '
+need(r.get("success") is False, "unknown task: success %s (%s)" % (r.get("success"), r.get("error")))
+need("task" in (r.get("message") or ""), "message does not name task: %r" % r.get("message"))')
+r2=$(verdict "$good" "$SWING_OK")
+report bad_task_then_ok "$(join "$r1" "${r2:+then: $r2}")" "$bad" "$good"
+
+echo "interop: $passed passed, $failed failed"
+((failed == 0)) || echo "(node logs: $LOGS)"
+exit $((failed > 0))
