@@ -399,3 +399,117 @@ fn nan_and_out_of_range_inputs_are_rejected_with_a_diagnostic_never_applied() {
         assert!(applied_ok, "a bad pressure command reached the plant");
     });
 }
+
+#[test]
+#[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
+fn parameters_set_at_run_time_obey_the_same_rules() {
+    use pe_hybrid_nodes::ros::{args::RosArgs, RosNode};
+    use ros2_client::parameters::raw;
+    use ros2_client::rcl_interfaces::*;
+    use ros2_client::ServiceTypeName;
+    let _suite = Suite::start(36, false, &["pam_converter"]);
+    std::env::set_var("ROS_DOMAIN_ID", "36");
+    std::env::set_var("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    rt.block_on(async {
+        let mut rn =
+            RosNode::<NoParams>::start_with("param_client", "/", &RosArgs::default()).unwrap();
+        // ros2-client serves parameters with the Enhanced mapping (rmw_fastrtps').
+        let set = rn
+            .client::<SetParametersRequest, SetParametersResponse>(
+                "/pe_arm/pam_converter/set_parameters",
+                &ServiceTypeName::new("rcl_interfaces", "SetParameters"),
+            )
+            .unwrap();
+        let get = rn
+            .client::<GetParametersRequest, GetParametersResponse>(
+                "/pe_arm/pam_converter/get_parameters",
+                &ServiceTypeName::new("rcl_interfaces", "GetParameters"),
+            )
+            .unwrap();
+        rn.spin().unwrap();
+        tokio::time::timeout(Duration::from_secs(20), set.wait_for_service(&rn.node))
+            .await
+            .expect("set_parameters service");
+        tokio::time::timeout(Duration::from_secs(20), get.wait_for_service(&rn.node))
+            .await
+            .expect("get_parameters service");
+        let double = |v: f64| raw::ParameterValue {
+            ptype: 3,
+            boolean_value: false,
+            int_value: 0,
+            double_value: v,
+            string_value: String::new(),
+            byte_array: vec![],
+            bool_array: vec![],
+            int_array: vec![],
+            double_array: vec![],
+            string_array: vec![],
+        };
+        // A request sent as soon as the service is found can be lost: retry on silence.
+        async fn call<
+            Q: ros2_client::Message + Clone + 'static,
+            A: ros2_client::Message + 'static,
+        >(
+            c: &ros2_client::Client<Q, A>,
+            q: Q,
+        ) -> A {
+            for _ in 0..10 {
+                let id = c.async_send_request(q.clone()).await.unwrap();
+                if let Ok(Ok(a)) =
+                    tokio::time::timeout(Duration::from_secs(2), c.async_receive_response(id)).await
+                {
+                    return a;
+                }
+            }
+            panic!("no reply");
+        }
+        let bad = call(
+            &set,
+            SetParametersRequest {
+                parameter: vec![raw::Parameter {
+                    name: "pi.kp".into(),
+                    value: double(-1.0),
+                }],
+            },
+        )
+        .await;
+        assert!(!bad.results[0].successful);
+        assert!(
+            bad.results[0].reason.contains("pi.kp"),
+            "{}",
+            bad.results[0].reason
+        );
+        let unknown = call(
+            &set,
+            SetParametersRequest {
+                parameter: vec![raw::Parameter {
+                    name: "pi.kq".into(),
+                    value: double(1.0),
+                }],
+            },
+        )
+        .await;
+        assert!(!unknown.results[0].successful);
+        let good = call(
+            &set,
+            SetParametersRequest {
+                parameter: vec![raw::Parameter {
+                    name: "pi.kp".into(),
+                    value: double(0.002),
+                }],
+            },
+        )
+        .await;
+        assert!(good.results[0].successful, "{}", good.results[0].reason);
+        let now = call(
+            &get,
+            GetParametersRequest {
+                names: vec!["pi.kp".into(), "model.arm.mass".into()],
+            },
+        )
+        .await;
+        assert_eq!(now.values[0].double_value, 0.002);
+        assert_eq!(now.values[1].double_value, 4.2);
+    });
+}
