@@ -8,6 +8,8 @@
       Calls /pe_arm/planner/plan the way rmw_cyclonedds_cpp does, then waits on
       /pe_arm/planner/trajectory (transient local) for the plan the reply names.
       Prints the reply fields plus {"trajectory_received", "trajectory_len", "gains_len", "dt"}.
+  peer.py host-ticker --seconds S
+      No DDS: the rate a plain 250 Hz loop gets on this host (for judging a low joint-state rate).
 
 One JSON line goes to stdout; the exit code is 0 when the peer got its answer (the caller
 judges the content). Domain: ROS_DOMAIN_ID. Runs only inside a network namespace that has no
@@ -125,6 +127,27 @@ def joint_states(a):
           "source_rate_hz": rate(sources), "max_gap_ms": round(max(gaps, default=0) * 1e3, 1)})
 
 
+# --- host-ticker ----------------------------------------------------------------------------
+
+def host_ticker(a):
+    """No DDS: a plain 250 Hz loop with tokio's MissedTickBehavior::Skip rule (a tick whose
+    deadline has passed is dropped). Run next to joint-states, it shows what rate this host's
+    scheduling allows at all, which tells a slow node from a stalling machine."""
+    period, t0, k, ticks, stalls = 1.0 / a.rate, time.monotonic(), 0, 0, 0
+    while True:
+        k += 1
+        time.sleep(max(0.0, t0 + k * period - time.monotonic()))
+        now = time.monotonic()
+        if now - t0 > a.seconds:
+            break
+        ticks += 1
+        late = now - (t0 + k * period)
+        stalls += late > 0.02
+        if late >= period:
+            k = int((now - t0) / period)  # skip to the next tick still ahead
+    emit({"rate_hz": round(ticks / a.seconds, 2), "stalls_over_20ms": stalls})
+
+
 # --- plan -----------------------------------------------------------------------------------
 
 def user_data(entity_qos):
@@ -225,6 +248,9 @@ def main():
     js = sub.add_parser("joint-states", help="receive rate and decoding of /pe_arm/joint_states")
     js.add_argument("--seconds", type=float, default=4.0, help="measuring window after the first sample")
     js.add_argument("--timeout", type=float, default=15.0, help="wait this long for the first sample")
+    ht = sub.add_parser("host-ticker", help="reference: a plain 250 Hz sleep loop, no DDS")
+    ht.add_argument("--seconds", type=float, default=4.0)
+    ht.add_argument("--rate", type=float, default=250.0)
     pl = sub.add_parser("plan", help="call /pe_arm/planner/plan (rmw_cyclonedds mapping)")
     pl.add_argument("--task", default="swing")
     pl.add_argument("--preset", default="")
@@ -237,7 +263,7 @@ def main():
     pl.add_argument("--retry", type=float, default=3.0, help="resend when no reply after this long")
     pl.add_argument("--timeout", type=float, default=60.0, help="total time allowed")
     a = ap.parse_args()
-    joint_states(a) if a.cmd == "joint-states" else plan(a)
+    {"joint-states": joint_states, "host-ticker": host_ticker, "plan": plan}[a.cmd](a)
 
 
 if __name__ == "__main__":

@@ -56,9 +56,10 @@ sleep 2
 # --- checks ------------------------------------------------------------------------------------
 passed=0 failed=0
 peer() { (cd "$HERE" && "$PY" peer.py "$@" 2>>"$LOGS/peer.err"); }
-# verdict JSON CODE: runs CODE with r = the parsed JSON line; need(cond, msg) records failures.
+# verdict JSON CODE [ARG]: runs CODE with r = the parsed JSON line (ARG in sys.argv[3]);
+# need(cond, msg) records a failure; prints the failures, "" when none.
 verdict() {
-  "$PY" - "$1" "$2" <<'EOF'
+  "$PY" - "$@" <<'EOF'
 import json, sys
 bad = []
 def need(cond, msg):
@@ -80,14 +81,19 @@ report() {  # report NAME REASON DETAIL...: one line of verdict, then the peer's
   for d in "$@"; do echo "    $d"; done
 }
 
-# (a) joint states: rate and decoding
+# (a) joint states: rate and decoding. A DDS-free 250 Hz loop runs alongside as a yardstick of
+#     what this machine's scheduling allows (reported, not judged).
+peer host-ticker --seconds 5 > "$LOGS/ticker.json" & ticker=$!
 out=$(peer joint-states --seconds 4)
+wait $ticker; ref=$(cat "$LOGS/ticker.json")
 report joint_states "$(verdict "$out" '
+ref = json.loads(sys.argv[3] or "{}").get("rate_hz")
 need(r["samples"] > 0, "no samples")
 need(abs(r["rate_hz"] - 250.0) <= 12.5, "rate %s Hz (publisher side %s Hz) not within 250 Hz +-5%%"
-     % (r["rate_hz"], r.get("source_rate_hz")))
+     " (a plain 250 Hz loop got %s Hz here meanwhile)" % (r["rate_hz"], r.get("source_rate_hz"), ref))
 need(r["names"] == ["knee"], "names %s" % r["names"])
-need(r["decode_errors"] == 0, "%s samples did not decode as a knee joint state" % r["decode_errors"])')" "$out"
+need(r["decode_errors"] == 0, "%s samples did not decode as a knee joint state" % r["decode_errors"])' "$ref")" \
+  "$out" "host-ticker: $ref"
 
 # (b) swing plan over the Cyclone-mapped service, and its trajectory
 SWING_OK='
