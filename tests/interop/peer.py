@@ -118,6 +118,7 @@ def joint_states(a):
             except Exception:  # noqa: BLE001  any undecodable sample counts
                 ok = False
             errors += not ok
+
     def rate(ts):
         return round((len(ts) - 1) / (ts[-1] - ts[0]), 2) if len(ts) > 1 and ts[-1] > ts[0] else 0.0
 

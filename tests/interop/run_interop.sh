@@ -10,13 +10,16 @@
 #
 #   tests/interop/run_interop.sh [BIN_DIR] [PYTHON]
 # BIN_DIR defaults to $PE_BIN_DIR, then target/release; PYTHON (with cyclonedds==11.0.1) to
-# $PYTHON, then .venv/bin/python. Everything runs in a private network namespace with only lo
-# (made here with unshare -n when needed). Exit code 0 only if every check passes.
+# $PYTHON, then .venv/bin/python, then python3. Everything runs in a private network
+# namespace with only lo (made here with unshare -n when needed). Exit code 0 only if every
+# check passes; the nodes' logs are kept in /tmp/pe_interop.* (named on failure).
 set -uo pipefail
 HERE=$(cd "$(dirname "$0")" && pwd)
 ROOT=$(cd "$HERE/../.." && pwd)
 BIN=${1:-${PE_BIN_DIR:-$ROOT/target/release}}
 PY=${2:-${PYTHON:-$ROOT/.venv/bin/python}}
+[ -n "${2:-${PYTHON:-}}" ] || [ -x "$PY" ] || PY=python3
+case $PY in */*) PY=$(cd "$(dirname "$PY")" && pwd)/$(basename "$PY") ;; esac  # peers run from $HERE
 BIN=$(cd "$BIN" 2>/dev/null && pwd) || { echo "error: no binary directory ${1:-${PE_BIN_DIR:-$ROOT/target/release}}" >&2; exit 2; }
 
 # --- loopback-only network namespace ----------------------------------------------------------
@@ -116,5 +119,5 @@ r2=$(verdict "$good" "$SWING_OK")
 report bad_task_then_ok "$(join "$r1" "${r2:+then: $r2}")" "$bad" "$good"
 
 echo "interop: $passed passed, $failed failed"
-((failed == 0)) || echo "(node logs: $LOGS)"
+if ((failed == 0)); then rm -rf "$LOGS"; else echo "(node logs: $LOGS)"; fi
 exit $((failed > 0))
