@@ -13,8 +13,10 @@ where
     F: FnOnce() -> Fut,
     Fut: std::future::Future<Output = Result<(), NodeError>>,
 {
-    let rt = match tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+    // One thread: a node's work is a short reaction per message, and on a small machine the
+    // hand-offs between worker threads cost more latency than they save (the planner's solver
+    // runs on the blocking pool).
+    let rt = match tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
     {
