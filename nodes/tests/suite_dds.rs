@@ -330,14 +330,7 @@ fn bad_parameters_stop_a_node_at_start_up_naming_the_key() {
     }
 }
 
-#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize, PartialEq)]
-#[serde(default)]
-struct NoParams {}
-impl pe_hybrid_nodes::ros::params::NodeParams for NoParams {
-    fn validate(&self) -> Result<(), String> {
-        Ok(())
-    }
-}
+use pe_hybrid_nodes::ros::params::NoParams;
 
 #[test]
 #[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]

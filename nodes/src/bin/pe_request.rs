@@ -12,10 +12,10 @@ use futures::StreamExt;
 use pe_hybrid_msgs::*;
 use pe_hybrid_nodes::nodes::{run_main, NodeError};
 use pe_hybrid_nodes::ros::args::RosArgs;
-use pe_hybrid_nodes::ros::params::NodeParams;
+use pe_hybrid_nodes::ros::params::NoParams;
 use pe_hybrid_nodes::ros::time::to_seconds;
 use pe_hybrid_nodes::ros::{qos, RosNode};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::time::Duration;
 
 #[derive(Parser)]
@@ -71,15 +71,6 @@ enum Task {
         #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
         target_angle: f64,
     },
-}
-
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-struct NoParams {}
-impl NodeParams for NoParams {
-    fn validate(&self) -> Result<(), String> {
-        Ok(())
-    }
 }
 
 #[derive(Debug, Default, Serialize)]

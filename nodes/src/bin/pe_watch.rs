@@ -9,22 +9,12 @@ use futures::StreamExt;
 use pe_hybrid_msgs::DiagnosticArray;
 use pe_hybrid_nodes::nodes::{run_main, NodeError};
 use pe_hybrid_nodes::ros::args::RosArgs;
-use pe_hybrid_nodes::ros::params::NodeParams;
+use pe_hybrid_nodes::ros::params::NoParams;
 use pe_hybrid_nodes::ros::time::to_seconds;
 use pe_hybrid_nodes::ros::{qos, RosNode};
-use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::io::Write;
 use std::time::Duration;
-
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-struct NoParams {}
-impl NodeParams for NoParams {
-    fn validate(&self) -> Result<(), String> {
-        Ok(())
-    }
-}
 
 fn main() -> std::process::ExitCode {
     let all: Vec<String> = std::env::args().skip(1).collect();

@@ -47,6 +47,17 @@ pub trait ControlLaw {
     fn safe(&mut self, header: Header) -> Self::Msg;
 }
 
+/// Checks the timing parameters every controller has.
+pub fn validate_timing(period: f64, stale_periods: u32) -> Result<(), String> {
+    if !(period.is_finite() && period > 0.0 && period <= 1.0) {
+        return Err(format!("parameter `period` = {period} must be in (0, 1] s"));
+    }
+    if stale_periods == 0 {
+        return Err("parameter `stale_periods` = 0 must be >= 1".into());
+    }
+    Ok(())
+}
+
 /// Common controller parameters (flattened into each node's).
 pub trait ControllerParams: NodeParams {
     /// Control period [s].

@@ -37,15 +37,7 @@ impl Default for MotorStabilizerParams {
 
 impl NodeParams for MotorStabilizerParams {
     fn validate(&self) -> Result<(), String> {
-        if !(self.period.is_finite() && self.period > 0.0 && self.period <= 1.0) {
-            return Err(format!(
-                "parameter `period` = {} must be in (0, 1] s",
-                self.period
-            ));
-        }
-        if self.stale_periods == 0 {
-            return Err("parameter `stale_periods` = 0 must be >= 1".into());
-        }
+        control_loop::validate_timing(self.period, self.stale_periods)?;
         let m = &self.motor;
         if !(m.motor_limit.is_finite() && m.motor_limit >= 0.0) {
             return Err(format!(

@@ -36,15 +36,7 @@ impl Default for PamConverterParams {
 
 impl NodeParams for PamConverterParams {
     fn validate(&self) -> Result<(), String> {
-        if !(self.period.is_finite() && self.period > 0.0 && self.period <= 1.0) {
-            return Err(format!(
-                "parameter `period` = {} must be in (0, 1] s",
-                self.period
-            ));
-        }
-        if self.stale_periods == 0 {
-            return Err("parameter `stale_periods` = 0 must be >= 1".into());
-        }
+        control_loop::validate_timing(self.period, self.stale_periods)?;
         for (k, v) in [
             ("pi.kp", self.pi.kp),
             ("pi.ki", self.pi.ki),

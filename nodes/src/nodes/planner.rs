@@ -342,64 +342,61 @@ mod tests {
         let p = PlannerParams::default();
         assert!(interpret(&req("swing"), &p).is_ok());
         assert!(interpret(&req("swing_up"), &p).is_ok());
-        let e = interpret(&req("jump"), &p).unwrap_err();
-        assert!(e.contains("`task`"), "{e}");
-        let e = interpret(
-            &PlanTrajectoryRequest {
-                frequency: -1.0,
-                ..req("swing")
-            },
-            &p,
-        )
-        .unwrap_err();
-        assert!(e.contains("`frequency`"), "{e}");
-        let e = interpret(
-            &PlanTrajectoryRequest {
-                frequency: f64::NAN,
-                ..req("swing")
-            },
-            &p,
-        )
-        .unwrap_err();
-        assert!(e.contains("`frequency`"), "{e}");
-        let e = interpret(
-            &PlanTrajectoryRequest {
-                duration: 31.0,
-                ..req("swing")
-            },
-            &p,
-        )
-        .unwrap_err();
-        assert!(
-            e.contains("`duration`") && e.contains("max_duration"),
-            "{e}"
-        );
-        let e = interpret(
-            &PlanTrajectoryRequest {
-                amplitude: f64::INFINITY,
-                ..req("swing")
-            },
-            &p,
-        )
-        .unwrap_err();
-        assert!(e.contains("`amplitude`"), "{e}");
-        let e = interpret(
-            &PlanTrajectoryRequest {
-                preset: "paper-deg".into(),
-                ..req("swing_up")
-            },
-            &p,
-        )
-        .unwrap_err();
-        assert!(e.contains("`preset`"), "{e}");
-        let e = interpret(
-            &PlanTrajectoryRequest {
-                frequency: 99.0,
-                ..req("swing")
-            },
-            &p,
-        )
-        .unwrap_err();
-        assert!(e.contains("frequency"), "{e}");
+        let cases = [
+            (req("jump"), "`task`"),
+            (
+                PlanTrajectoryRequest {
+                    frequency: -1.0,
+                    ..req("swing")
+                },
+                "`frequency`",
+            ),
+            (
+                PlanTrajectoryRequest {
+                    frequency: f64::NAN,
+                    ..req("swing")
+                },
+                "`frequency`",
+            ),
+            (
+                PlanTrajectoryRequest {
+                    frequency: 99.0,
+                    ..req("swing")
+                },
+                "frequency",
+            ),
+            (
+                PlanTrajectoryRequest {
+                    duration: 31.0,
+                    ..req("swing")
+                },
+                "max_duration",
+            ),
+            (
+                PlanTrajectoryRequest {
+                    amplitude: f64::INFINITY,
+                    ..req("swing")
+                },
+                "`amplitude`",
+            ),
+            (
+                PlanTrajectoryRequest {
+                    preset: "paper-deg".into(),
+                    ..req("swing_up")
+                },
+                "`preset`",
+            ),
+            (
+                PlanTrajectoryRequest {
+                    target_angle: f64::NAN,
+                    ..req("swing_up")
+                },
+                "`target_angle`",
+            ),
+        ];
+        for (r, field) in cases {
+            let e = interpret(&r, &p).unwrap_err();
+            assert!(e.contains(field), "{r:?}: {e}");
+        }
     }
 }

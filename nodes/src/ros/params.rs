@@ -24,6 +24,17 @@ pub trait NodeParams:
     fn validate(&self) -> Result<(), String>;
 }
 
+/// The parameters of a tool node that has none.
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoParams {}
+
+impl NodeParams for NoParams {
+    fn validate(&self) -> Result<(), String> {
+        Ok(())
+    }
+}
+
 /// A parameter problem, naming the key (and file) at fault.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ParamError {

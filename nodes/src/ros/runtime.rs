@@ -190,17 +190,27 @@ impl<P: NodeParams> RosNode<P> {
         Name::parse(&abs).map_err(|e| format!("name {abs}: {e:?}"))
     }
 
+    /// The DDS topic for `name` (resolved and remapped) of type `M`.
+    fn topic<M: pe_hybrid_msgs::RosType>(
+        &self,
+        name: &str,
+        qos: &ros2_client::QosProfile,
+    ) -> Result<(ros2_client::dds::rustdds::Topic, Name), String> {
+        let n = self.name(name)?;
+        let topic = self
+            .node
+            .create_topic(&n, M::type_name(), qos)
+            .map_err(|e| format!("topic {n}: {e:?}"))?;
+        Ok((topic, n))
+    }
+
     /// A publisher on `name` (resolved and remapped) of type `M`.
     pub fn publisher<M: Serialize + pe_hybrid_msgs::RosType>(
         &mut self,
         name: &str,
         qos: ros2_client::QosProfile,
     ) -> Result<Publisher<M>, String> {
-        let n = self.name(name)?;
-        let topic = self
-            .node
-            .create_topic(&n, M::type_name(), &qos)
-            .map_err(|e| format!("topic {n}: {e:?}"))?;
+        let (topic, n) = self.topic::<M>(name, &qos)?;
         self.node
             .create_publisher(&topic, Some(qos))
             .map_err(|e| format!("publisher {n}: {e:?}"))
@@ -212,11 +222,7 @@ impl<P: NodeParams> RosNode<P> {
         name: &str,
         qos: ros2_client::QosProfile,
     ) -> Result<Subscription<M>, String> {
-        let n = self.name(name)?;
-        let topic = self
-            .node
-            .create_topic(&n, M::type_name(), &qos)
-            .map_err(|e| format!("topic {n}: {e:?}"))?;
+        let (topic, n) = self.topic::<M>(name, &qos)?;
         self.node
             .create_subscription(&topic, Some(qos))
             .map_err(|e| format!("subscription {n}: {e:?}"))
