@@ -268,19 +268,15 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
 
 fn main() -> std::process::ExitCode {
     // Our own options before --ros-args, ROS arguments after.
-    let all: Vec<String> = std::env::args().collect();
-    let split = all
-        .iter()
-        .position(|a| a == "--ros-args")
-        .unwrap_or(all.len());
-    let cli = match Cli::try_parse_from(&all[..split]) {
+    let (own, ros) = RosArgs::split(std::env::args().collect());
+    let cli = match Cli::try_parse_from(&own) {
         Ok(c) => c,
         Err(e) => {
             let _ = e.print();
             return std::process::ExitCode::from(2);
         }
     };
-    let ros = match RosArgs::parse(all[split..].iter().cloned()) {
+    let ros = match ros {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: {e}");
@@ -290,7 +286,22 @@ fn main() -> std::process::ExitCode {
     let json = cli.json;
     let swing_up = matches!(cli.task, Task::SwingUp { .. });
     run_main(move || async move {
-        let out = run(cli, ros).await?;
+        let out = match run(cli, ros).await {
+            Ok(out) => out,
+            Err(e) => {
+                // With --json a failure is still one JSON line, so scripts see why.
+                if json {
+                    let message = match &e {
+                        NodeError::Config(m) | NodeError::Runtime(m) => m.clone(),
+                    };
+                    println!(
+                        "{}",
+                        serde_json::json!({"success": false, "error": true, "message": message})
+                    );
+                }
+                return Err(e);
+            }
+        };
         if json {
             println!("{}", serde_json::to_string(&out).unwrap_or_default());
         } else if !out.success {

@@ -17,12 +17,8 @@ use std::io::Write;
 use std::time::Duration;
 
 fn main() -> std::process::ExitCode {
-    let all: Vec<String> = std::env::args().skip(1).collect();
-    let split = all
-        .iter()
-        .position(|a| a == "--ros-args")
-        .unwrap_or(all.len());
-    let seconds = match &all[..split] {
+    let (own, ros) = RosArgs::split(std::env::args().skip(1).collect());
+    let seconds = match own.as_slice() {
         [] => f64::INFINITY,
         [flag, v] if flag == "--seconds" => match v.parse::<f64>() {
             Ok(s) if s > 0.0 => s,
@@ -36,7 +32,7 @@ fn main() -> std::process::ExitCode {
             return std::process::ExitCode::from(2);
         }
     };
-    let ros = match RosArgs::parse(all[split..].iter().cloned()) {
+    let ros = match ros {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: {e}");

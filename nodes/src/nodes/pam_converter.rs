@@ -80,16 +80,7 @@ impl ControlLaw for PamLaw {
     ) -> (PressureCommand, Status) {
         let step = plan.and_then(|p| p.step_at(s.t).map(|st| (p.plan_id, st)));
         let Some((plan_id, st)) = step else {
-            let out = self.controller.safe();
-            let msg = PressureCommand {
-                header,
-                plan_id: 0,
-                pressure: out.pressure,
-                feedforward: 0.0,
-                correction: 0.0,
-                desired_torque: 0.0,
-                saturated: false,
-            };
+            let msg = self.safe(header);
             return (
                 msg,
                 Status {

@@ -134,6 +134,17 @@ impl RosArgs {
         Ok(out)
     }
 
+    /// Splits a tool's argv (without the program name) into its own arguments, before
+    /// `--ros-args`, and the parsed ROS arguments after it.
+    pub fn split(argv: Vec<String>) -> (Vec<String>, Result<Self, ArgError>) {
+        let at = argv
+            .iter()
+            .position(|a| a == "--ros-args")
+            .unwrap_or(argv.len());
+        let (own, ros) = argv.split_at(at);
+        (own.to_vec(), Self::parse(ros.iter().cloned()))
+    }
+
     /// The remaps that apply to node `name`.
     pub fn remaps_for<'a>(&'a self, name: &'a str) -> impl Iterator<Item = &'a Remap> + 'a {
         self.remaps
