@@ -8,3 +8,4 @@ pub mod launch;
 pub mod nodes;
 pub mod report;
 pub mod ros;
+pub mod topics;

@@ -15,6 +15,7 @@ use pe_hybrid_nodes::ros::args::RosArgs;
 use pe_hybrid_nodes::ros::params::NoParams;
 use pe_hybrid_nodes::ros::time::to_seconds;
 use pe_hybrid_nodes::ros::{qos, RosNode};
+use pe_hybrid_nodes::topics;
 use serde::Serialize;
 use std::time::Duration;
 
@@ -103,19 +104,19 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
     let cfg = |e: String| NodeError::Config(e);
     let client = rn
         .client::<PlanTrajectoryRequest, PlanTrajectoryResponse>(
-            "planner/plan",
+            topics::PLANNER_SERVICE,
             &plan_trajectory_service_type(),
         )
         .map_err(cfg)?;
     let traj_sub = rn
-        .subscription::<HybridTrajectory>("planner/trajectory", qos::latched())
+        .subscription::<HybridTrajectory>(topics::PLANNER_TRAJECTORY, qos::latched())
         .map_err(cfg)?;
     // Deep queues: a lockstep run streams faster than real time and every sample counts.
     let js_sub = rn
-        .subscription::<JointState>("joint_states", qos::reliable(10_000))
+        .subscription::<JointState>(topics::JOINT_STATES, qos::reliable(10_000))
         .map_err(cfg)?;
     let p_sub = rn
-        .subscription::<PressureCommand>("pam/pressure_command", qos::reliable(10_000))
+        .subscription::<PressureCommand>(topics::PRESSURE_COMMAND, qos::reliable(10_000))
         .map_err(cfg)?;
     rn.spin().map_err(cfg)?;
     let (task, is_swing_up) = match &cli.task {

@@ -7,6 +7,7 @@ use crate::convert::planned_trajectory;
 use crate::ros::params::NodeParams;
 use crate::ros::time::to_seconds;
 use crate::ros::{qos, RosNode};
+use crate::topics;
 use futures::StreamExt;
 use pe_hybrid::control::PlannedTrajectory;
 use pe_hybrid_msgs::*;
@@ -79,13 +80,13 @@ where
     let cfg = |e: String| NodeError::Config(e);
     let mut law = make_law(&rn.params()).map_err(cfg)?;
     let traj_sub = rn
-        .subscription::<HybridTrajectory>("planner/trajectory", qos::latched())
+        .subscription::<HybridTrajectory>(topics::PLANNER_TRAJECTORY, qos::latched())
         .map_err(cfg)?;
     let js_sub = rn
-        .subscription::<JointState>("joint_states", qos::reliable(10))
+        .subscription::<JointState>(topics::JOINT_STATES, qos::reliable(10))
         .map_err(cfg)?;
     let pam_sub = rn
-        .subscription::<PamState>("pam/state", qos::reliable(10))
+        .subscription::<PamState>(topics::PAM_STATE, qos::reliable(10))
         .map_err(cfg)?;
     let cmd_pub = rn
         .publisher::<L::Msg>(command_topic, qos::reliable(10))

@@ -6,6 +6,7 @@ use super::control_loop::{self, ArmSample, ControlLaw, ControllerParams, Status}
 use super::NodeError;
 use crate::ros::params::NodeParams;
 use crate::ros::RosNode;
+use crate::topics;
 use pe_hybrid::control::{MotorController, MotorMode, MotorSettings, PlannedTrajectory};
 use pe_hybrid::model::ModelParams;
 use pe_hybrid::State;
@@ -151,7 +152,7 @@ impl ControlLaw for MotorLaw {
 pub async fn run() -> Result<(), NodeError> {
     let rn = RosNode::<MotorStabilizerParams>::start("motor_stabilizer", "/pe_arm")
         .map_err(NodeError::Config)?;
-    control_loop::run(rn, "motor/torque_command", |p: &MotorStabilizerParams| {
+    control_loop::run(rn, topics::MOTOR_COMMAND, |p: &MotorStabilizerParams| {
         Ok(MotorLaw {
             controller: MotorController::new(&p.model, p.motor).map_err(|e| e.to_string())?,
         })

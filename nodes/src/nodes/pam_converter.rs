@@ -6,6 +6,7 @@ use super::control_loop::{self, ArmSample, ControlLaw, ControllerParams, Status}
 use super::NodeError;
 use crate::ros::params::NodeParams;
 use crate::ros::RosNode;
+use crate::topics;
 use pe_hybrid::control::{PamController, PamPiGains, PlannedTrajectory};
 use pe_hybrid::model::{HybridDynamics, ModelParams};
 use pe_hybrid_msgs::{DiagnosticStatus, Header, PressureCommand};
@@ -154,7 +155,7 @@ impl ControlLaw for PamLaw {
 pub async fn run() -> Result<(), NodeError> {
     let rn = RosNode::<PamConverterParams>::start("pam_converter", "/pe_arm")
         .map_err(NodeError::Config)?;
-    control_loop::run(rn, "pam/pressure_command", |p: &PamConverterParams| {
+    control_loop::run(rn, topics::PRESSURE_COMMAND, |p: &PamConverterParams| {
         Ok(PamLaw {
             controller: PamController::new(&p.model, p.pi),
             dynamics: HybridDynamics::new(&p.model),

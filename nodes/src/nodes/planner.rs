@@ -8,6 +8,7 @@ use crate::convert::trajectory_msg;
 use crate::ros::params::NodeParams;
 use crate::ros::time::to_seconds;
 use crate::ros::{qos, RosNode};
+use crate::topics;
 use futures::{FutureExt, StreamExt};
 use pe_hybrid::model::ModelParams;
 use pe_hybrid::plan::plan;
@@ -192,10 +193,10 @@ pub async fn run() -> Result<(), NodeError> {
         .publisher::<HybridTrajectory>("~/trajectory", qos::latched())
         .map_err(cfg)?;
     let js_sub = rn
-        .subscription::<JointState>("joint_states", qos::reliable(10))
+        .subscription::<JointState>(topics::JOINT_STATES, qos::reliable(10))
         .map_err(cfg)?;
     let pam_sub = rn
-        .subscription::<PamState>("pam/state", qos::reliable(10))
+        .subscription::<PamState>(topics::PAM_STATE, qos::reliable(10))
         .map_err(cfg)?;
     let mut diag = rn.diagnostics().map_err(cfg)?;
     rn.spin().map_err(cfg)?;
@@ -256,7 +257,7 @@ pub async fn run() -> Result<(), NodeError> {
                         if req.execute && fresh.is_none() {
                             let message = format!(
                                 "cannot execute: no joint state from the arm on {} in the last {} s",
-                                rn.names.resolve("joint_states").unwrap_or_default(), params.state_timeout);
+                                rn.names.resolve(topics::JOINT_STATES).unwrap_or_default(), params.state_timeout);
                             log.warn(&message);
                             failure(message)
                         } else {

@@ -10,6 +10,7 @@ use super::{shutdown_signal, NodeError};
 use crate::ros::params::NodeParams;
 use crate::ros::time::to_time;
 use crate::ros::{qos, RosNode};
+use crate::topics;
 use futures::StreamExt;
 use pe_hybrid::model::ModelParams;
 use pe_hybrid::plant::{Command, Measurement, Plant, SimConfig, SimPlant};
@@ -146,19 +147,19 @@ pub async fn run() -> Result<(), NodeError> {
     }
     let cfg = |e: String| NodeError::Config(e);
     let js_pub = rn
-        .publisher::<JointState>("joint_states", qos::reliable(10))
+        .publisher::<JointState>(topics::JOINT_STATES, qos::reliable(10))
         .map_err(cfg)?;
     let pam_pub = rn
-        .publisher::<PamState>("pam/state", qos::reliable(10))
+        .publisher::<PamState>(topics::PAM_STATE, qos::reliable(10))
         .map_err(cfg)?;
     let clock_pub = rn
         .publisher::<Clock>("/clock", qos::reliable(1))
         .map_err(cfg)?;
     let pcmd_sub = rn
-        .subscription::<PressureCommand>("pam/pressure_command", qos::reliable(10))
+        .subscription::<PressureCommand>(topics::PRESSURE_COMMAND, qos::reliable(10))
         .map_err(cfg)?;
     let mcmd_sub = rn
-        .subscription::<MotorCommand>("motor/torque_command", qos::reliable(10))
+        .subscription::<MotorCommand>(topics::MOTOR_COMMAND, qos::reliable(10))
         .map_err(cfg)?;
     let mut diag = rn.diagnostics().map_err(cfg)?;
     rn.spin().map_err(cfg)?;
