@@ -84,9 +84,11 @@ def emit(obj, code=0):
 
 def joint_states(a):
     dp = participant()
-    reader = DataReader(dp, Topic(dp, f"rt{NS}/joint_states", JointState), qos=ros_qos())
+    # A deep reader history: this Python reader polls every 20 ms and may itself stall; with
+    # the default depth of 10 its own cache would drop samples and the count would measure it.
+    reader = DataReader(dp, Topic(dp, f"rt{NS}/joint_states", JointState), qos=ros_qos(depth=a.depth))
     ws, cond = waitset(dp, reader)
-    arrivals, sources, names, errors = [], [], None, 0
+    arrivals, sources, stamps, names, errors = [], [], [], None, 0
     first_deadline, t_end = time.monotonic() + a.timeout, None
     while True:
         now = time.monotonic()
@@ -112,6 +114,7 @@ def joint_states(a):
             try:
                 m = JointState.deserialize(data)
                 names = list(m.name)
+                stamps.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)
                 ok = (names == ["knee"]
                       and len(m.position) == len(m.velocity) == len(m.effort) == 1
                       and all(math.isfinite(v) for v in (*m.position, *m.velocity, *m.effort)))
@@ -124,8 +127,15 @@ def joint_states(a):
 
     gaps = [b - a_ for a_, b in zip(arrivals, arrivals[1:])]
     emit({"samples": len(arrivals), "rate_hz": rate(arrivals), "names": names, "decode_errors": errors,
-          # the same samples timed by the publisher: tells a slow writer from a slow reader
-          "source_rate_hz": rate(sources), "max_gap_ms": round(max(gaps, default=0) * 1e3, 1)})
+          # the same samples timed by the publisher
+          "source_rate_hz": rate(sources), "max_gap_ms": round(max(gaps, default=0) * 1e3, 1),
+          # plant steps (4 ms stamps) inside the received span that never arrived: lost on the way
+          "missing_steps": missing_steps(stamps, 4_000_000)})
+
+
+def missing_steps(stamps, period_ns):
+    steps = sorted({round(s / period_ns) for s in stamps})
+    return steps[-1] - steps[0] + 1 - len(steps) if steps else 0
 
 
 # --- host-ticker ----------------------------------------------------------------------------
@@ -249,6 +259,7 @@ def main():
     js = sub.add_parser("joint-states", help="receive rate and decoding of /pe_arm/joint_states")
     js.add_argument("--seconds", type=float, default=4.0, help="measuring window after the first sample")
     js.add_argument("--timeout", type=float, default=15.0, help="wait this long for the first sample")
+    js.add_argument("--depth", type=int, default=1000, help="reader history depth (keep last)")
     ht = sub.add_parser("host-ticker", help="reference: a plain 250 Hz sleep loop, no DDS")
     ht.add_argument("--seconds", type=float, default=4.0)
     ht.add_argument("--rate", type=float, default=250.0)

@@ -2,7 +2,7 @@
 # Wire interoperability of the pe_hybrid nodes with an independent DDS implementation
 # (Eclipse Cyclone DDS, Python binding; see peer.py). Starts the four nodes in real time,
 # then checks, from the Cyclone side:
-#   joint_states      /pe_arm/joint_states arrives at 250 Hz +-5% over 4 s and decodes
+#   joint_states      /pe_arm/joint_states arrives at 250 Hz +-5% over 8 s and decodes
 #   plan_swing        the planner answers a swing request over the rmw_cyclonedds service
 #                     mapping, and its trajectory (transient local) has the reply's plan_id
 #   bad_task_then_ok  an unknown task gets success=false naming `task`; a good request after
@@ -84,19 +84,31 @@ report() {  # report NAME REASON DETAIL...: one line of verdict, then the peer's
   for d in "$@"; do echo "    $d"; done
 }
 
-# (a) joint states: rate and decoding. A DDS-free 250 Hz loop runs alongside as a yardstick of
-#     what this machine's scheduling allows (reported, not judged).
-peer host-ticker --seconds 5 > "$LOGS/ticker.json" & ticker=$!
-out=$(peer joint-states --seconds 4)
-wait $ticker; ref=$(cat "$LOGS/ticker.json")
-report joint_states "$(verdict "$out" '
+# (a) joint states: rate and decoding, over 8 s. A DDS-free 250 Hz loop runs alongside as a
+#     yardstick of what this machine's scheduling allows. The rate is judged on an attempt whose
+#     yardstick held 250 Hz +-5% (or on any attempt the node passes); an attempt during which
+#     the machine itself could not run a plain 250 Hz loop says nothing about the node and is
+#     measured again, up to 3 attempts. Three disturbed attempts are a failure, not a pass.
+JS_OK='
 ref = json.loads(sys.argv[3] or "{}").get("rate_hz")
 need(r["samples"] > 0, "no samples")
 need(abs(r["rate_hz"] - 250.0) <= 12.5, "rate %s Hz (publisher side %s Hz) not within 250 Hz +-5%%"
      " (a plain 250 Hz loop got %s Hz here meanwhile)" % (r["rate_hz"], r.get("source_rate_hz"), ref))
 need(r["names"] == ["knee"], "names %s" % r["names"])
-need(r["decode_errors"] == 0, "%s samples did not decode as a knee joint state" % r["decode_errors"])' "$ref")" \
-  "$out" "host-ticker: $ref"
+need(r["decode_errors"] == 0, "%s samples did not decode as a knee joint state" % r["decode_errors"])'
+js_details=()
+for attempt in 1 2 3; do
+  peer host-ticker --seconds 9 > "$LOGS/ticker.json" & ticker=$!
+  out=$(peer joint-states --seconds 8)
+  wait $ticker; ref=$(cat "$LOGS/ticker.json")
+  js_reason=$(verdict "$out" "$JS_OK" "$ref")
+  js_details+=("attempt $attempt: $out" "  host-ticker: $ref")
+  [ -n "$js_reason" ] || break
+  clean=$("$PY" -c 'import json,sys; print(int(abs(json.loads(sys.argv[1] or "{}").get("rate_hz", 0) - 250) <= 12.5))' "$ref")
+  ((clean)) && break
+  js_reason="$js_reason (the machine could not hold 250 Hz in any of $attempt attempts)"
+done
+report joint_states "$js_reason" "${js_details[@]}"
 
 # (b) swing plan over the Cyclone-mapped service, and its trajectory
 SWING_OK='

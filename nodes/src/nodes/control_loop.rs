@@ -89,7 +89,7 @@ where
         .subscription::<PamState>(topics::PAM_STATE, qos::reliable(10))
         .map_err(cfg)?;
     let cmd_pub = rn
-        .publisher::<L::Msg>(command_topic, qos::reliable(10))
+        .publisher::<L::Msg>(command_topic, qos::stream())
         .map_err(cfg)?;
     let mut diag = rn.diagnostics().map_err(cfg)?;
     rn.spin().map_err(cfg)?;

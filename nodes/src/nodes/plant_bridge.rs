@@ -147,10 +147,10 @@ pub async fn run() -> Result<(), NodeError> {
     }
     let cfg = |e: String| NodeError::Config(e);
     let js_pub = rn
-        .publisher::<JointState>(topics::JOINT_STATES, qos::reliable(10))
+        .publisher::<JointState>(topics::JOINT_STATES, qos::stream())
         .map_err(cfg)?;
     let pam_pub = rn
-        .publisher::<PamState>(topics::PAM_STATE, qos::reliable(10))
+        .publisher::<PamState>(topics::PAM_STATE, qos::stream())
         .map_err(cfg)?;
     let clock_pub = rn
         .publisher::<Clock>("/clock", qos::reliable(1))

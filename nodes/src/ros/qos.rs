@@ -14,6 +14,16 @@ pub fn reliable(depth: usize) -> QosProfile {
         .history(History::KeepLast { depth })
 }
 
+/// The 250 Hz streams (states and commands): reliable, volatile, keep last 250, one second of
+/// samples. A subscriber that stalls (a recorder writing to disk, a Python peer) is resent what
+/// it missed instead of losing it; a controller reads the latest sample either way.
+pub fn stream() -> QosProfile {
+    reliable(STREAM_DEPTH)
+}
+
+/// History depth of [`stream`].
+pub const STREAM_DEPTH: usize = 250;
+
 /// Reliable, transient local, keep last 1: the planned trajectory, so a late controller still
 /// gets the latest plan.
 pub fn latched() -> QosProfile {
