@@ -3,6 +3,7 @@
 //! - [`report`]: what a plan writes for a person: CSV, JSON summary, plots.
 //! - [`ros`]: the ROS plumbing every node shares.
 
+pub mod bag;
 pub mod convert;
 pub mod launch;
 pub mod nodes;

@@ -13,3 +13,74 @@ pub const PLANNER_SERVICE: &str = "planner/plan";
 pub const PRESSURE_COMMAND: &str = "pam/pressure_command";
 /// `pe_hybrid_msgs/MotorCommand` from the motor stabilizer.
 pub const MOTOR_COMMAND: &str = "motor/torque_command";
+
+use crate::bag::codec::Kind;
+use crate::bag::OfferedQos;
+use crate::ros::qos::STREAM_DEPTH;
+
+/// A topic the suite publishes, as a recorder sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SuiteTopic {
+    /// Relative to the suite's namespace, or absolute.
+    pub name: &'static str,
+    pub kind: Kind,
+    /// What its publisher offers (see `ros::qos`).
+    pub qos: OfferedQos,
+}
+
+const STREAM: OfferedQos = OfferedQos {
+    reliable: true,
+    transient_local: false,
+    depth: STREAM_DEPTH as u32,
+};
+
+/// Every topic the suite publishes: what the recorder records when given no list.
+pub const SUITE_TOPICS: &[SuiteTopic] = &[
+    SuiteTopic {
+        name: JOINT_STATES,
+        kind: Kind::JointState,
+        qos: STREAM,
+    },
+    SuiteTopic {
+        name: PAM_STATE,
+        kind: Kind::PamState,
+        qos: STREAM,
+    },
+    SuiteTopic {
+        name: PRESSURE_COMMAND,
+        kind: Kind::PressureCommand,
+        qos: STREAM,
+    },
+    SuiteTopic {
+        name: MOTOR_COMMAND,
+        kind: Kind::MotorCommand,
+        qos: STREAM,
+    },
+    SuiteTopic {
+        name: PLANNER_TRAJECTORY,
+        kind: Kind::HybridTrajectory,
+        qos: OfferedQos {
+            reliable: true,
+            transient_local: true,
+            depth: 1,
+        },
+    },
+    SuiteTopic {
+        name: "/diagnostics",
+        kind: Kind::DiagnosticArray,
+        qos: OfferedQos {
+            reliable: true,
+            transient_local: false,
+            depth: 10,
+        },
+    },
+    SuiteTopic {
+        name: "/clock",
+        kind: Kind::Clock,
+        qos: OfferedQos {
+            reliable: true,
+            transient_local: false,
+            depth: 1,
+        },
+    },
+];

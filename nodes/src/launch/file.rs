@@ -9,6 +9,7 @@
 //!     name: plant_bridge          # optional
 //!     namespace: /pe_arm          # optional
 //!     respawn: "false"            # optional
+//!     if: "$(var record)"         # optional: started only if true
 //!     param:
 //!     - {from: "$(find-pkg-share pe_hybrid)/params/pe_arm.yaml"}
 //!     - {name: lockstep, value: "$(var lockstep)"}
@@ -86,6 +87,8 @@ struct RawNode {
     args: Option<String>,
     #[serde(default)]
     output: Option<String>,
+    #[serde(default, rename = "if")]
+    condition: Option<serde_yaml::Value>,
 }
 
 /// One node to start.
@@ -191,6 +194,18 @@ impl LaunchFile {
             }
             let _ = &n.output;
             let sub = |s: &str| substitute(s, &args, share);
+            if let Some(c) = &n.condition {
+                match sub(&scalar(c))?.trim() {
+                    "true" | "True" | "1" => {}
+                    "false" | "False" | "0" => continue,
+                    other => {
+                        return Err(format!(
+                            "node `{}`: `if: {other}` is not true or false",
+                            n.exec
+                        ))
+                    }
+                }
+            }
             let name = match &n.name {
                 Some(s) => sub(s)?,
                 None => n.exec.clone(),

@@ -104,6 +104,7 @@ where
     let mut pams = Box::pin(pam_sub.async_stream());
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
+    let (mut published, mut failed) = (0u64, 0u64);
     let params = rn.params();
     let mut watchdog = tokio::time::interval(Duration::from_secs_f64(params.period()));
     watchdog.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
@@ -181,8 +182,12 @@ where
                     plan = None;
                 }
                 let (cmd, status) = law.command(m.header.clone(), &sample, plan.as_ref());
-                if let Err(e) = cmd_pub.publish(cmd) {
-                    log.warn(&format!("could not publish the command: {e:?}"));
+                match cmd_pub.publish(cmd) {
+                    Ok(()) => published += 1,
+                    Err(e) => {
+                        failed += 1;
+                        log.warn(&format!("could not publish the command: {e:?}"));
+                    }
                 }
                 if diag.wants(status.level, &status.message) {
                     diag.report(status.level, &status.message, &status.values.iter().map(|(k, v)| (*k, v.clone())).collect::<Vec<_>>(), t);
@@ -196,13 +201,19 @@ where
                         stale = true;
                         let msg = format!("no joint state for {} periods: safe command", params.stale_periods());
                         log.warn(&msg);
-                        let _ = cmd_pub.publish(law.safe(header.clone()));
+                        match cmd_pub.publish(law.safe(header.clone())) {
+                            Ok(()) => published += 1,
+                            Err(_) => failed += 1,
+                        }
                         diag.report(DiagnosticStatus::WARN, &msg, &[], *t);
                     }
                 }
             }
         }
     }
-    log.info("shutting down");
+    // What a recorder's count is checked against.
+    log.info(&format!(
+        "shutting down: published {published} commands, {failed} failed"
+    ));
     Ok(())
 }

@@ -5,6 +5,8 @@ pub mod motor_stabilizer;
 pub mod pam_converter;
 pub mod planner;
 pub mod plant_bridge;
+pub mod player;
+pub mod recorder;
 
 /// Runs a node's `main`: a tokio runtime, one-line start-up errors, exit code 2 for bad
 /// configuration and 1 for run-time failures.

@@ -197,6 +197,9 @@ pub async fn run() -> Result<(), NodeError> {
     let (mut rejected_p, mut rejected_m) = (false, false);
     let mut last_rejected = String::new();
     let mut step: i64 = 0;
+    // (joint states, PAM states) published, and publications that failed.
+    let mut published: (u64, u64) = (0, 0);
+    let mut publish_failures: u64 = 0;
     let reg = (
         params.model.pam.regulator_min,
         params.model.pam.regulator_max,
@@ -215,7 +218,7 @@ pub async fn run() -> Result<(), NodeError> {
         }
         last_start = Some(step_start);
         let header = Header::at(ros2_client::builtin_interfaces::Time::from_nanos(now_ns));
-        let _ = pam_pub.publish(PamState {
+        let pam_ok = pam_pub.publish(PamState {
             header: header.clone(),
             pressure: m.pressure,
             pressure_command: m.pressure_command,
@@ -223,13 +226,23 @@ pub async fn run() -> Result<(), NodeError> {
             torque: m.pam_torque,
             contraction: m.contraction,
         });
-        let _ = js_pub.publish(JointState {
+        let js_ok = js_pub.publish(JointState {
             header: header.clone(),
             name: vec![params.joint_name.clone()],
             position: vec![m.theta],
             velocity: vec![m.theta_dot],
             effort: vec![m.total_torque()],
         });
+        for (ok, n) in [
+            (pam_ok.is_ok(), &mut published.1),
+            (js_ok.is_ok(), &mut published.0),
+        ] {
+            if ok {
+                *n += 1;
+            } else {
+                publish_failures += 1;
+            }
+        }
         if params.publish_clock {
             let _ = clock_pub.publish(Clock { clock: to_time(t) });
         }
@@ -367,7 +380,10 @@ pub async fn run() -> Result<(), NodeError> {
             tokio::task::yield_now().await;
         }
     }
-    let stats = timing_stats(&latencies_us, &periods_us, dt);
+    let mut stats = timing_stats(&latencies_us, &periods_us, dt);
+    stats["joint_states_published"] = published.0.into();
+    stats["pam_states_published"] = published.1.into();
+    stats["publish_failures"] = publish_failures.into();
     log.info(&format!("loop timing: {stats}"));
     if !params.stats_file.is_empty() {
         if let Err(e) = std::fs::write(&params.stats_file, stats.to_string()) {

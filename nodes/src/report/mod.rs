@@ -1,5 +1,6 @@
 //! A plan's outputs: `trajectory.csv`, `summary.json`, `plot.png` and `plot.svg`.
 
+pub mod bag_series;
 pub mod csv;
 pub mod plot;
 pub mod summary;

@@ -75,6 +75,23 @@ fn range(series: &[&[f64]]) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// The runs of consecutive finite points of `ys` against `t`.
+fn finite_runs(t: &[f64], ys: &[f64]) -> Vec<Vec<(f64, f64)>> {
+    let mut runs: Vec<Vec<(f64, f64)>> = vec![];
+    let mut current = vec![];
+    for (&x, &y) in t.iter().zip(ys) {
+        if x.is_finite() && y.is_finite() {
+            current.push((x, y));
+        } else if !current.is_empty() {
+            runs.push(std::mem::take(&mut current));
+        }
+    }
+    if !current.is_empty() {
+        runs.push(current);
+    }
+    runs
+}
+
 type Line<'a> = (&'a str, &'a [f64], RGBColor, bool);
 
 fn panel<DB: DrawingBackend>(
@@ -104,19 +121,21 @@ fn panel<DB: DrawingBackend>(
         if ys.is_empty() {
             continue;
         }
-        let points = t.iter().copied().zip(ys.iter().copied());
-        let style = color.stroke_width(if dashed { 1 } else { 2 });
-        let drawn = if dashed {
-            chart.draw_series(DashedLineSeries::new(points, 6, 4, style))
-        } else {
-            chart.draw_series(LineSeries::new(points, style))
-        };
-        drawn
-            .map_err(|e| e.to_string())?
-            .label(name)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+        // Gaps (NaN: no plan, no command yet) break the line instead of drawing through.
+        for (i, run) in finite_runs(t, ys).into_iter().enumerate() {
+            let style = color.stroke_width(if dashed { 1 } else { 2 });
+            let drawn = if dashed {
+                chart.draw_series(DashedLineSeries::new(run, 6, 4, style))
+            } else {
+                chart.draw_series(LineSeries::new(run, style))
+            }
+            .map_err(|e| e.to_string())?;
+            if i == 0 {
+                drawn.label(name).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+            }
+        }
     }
     chart
         .configure_series_labels()

@@ -1,0 +1,163 @@
+//! The suite's message types as bag data: CDR bytes with the 4-byte encapsulation header
+//! (`00 01 00 00`, little endian, as every ROS 2 middleware sends them) and each type's stamp.
+
+use byteorder::{BigEndian, LittleEndian};
+use pe_hybrid_msgs::{
+    Clock, DiagnosticArray, HybridTrajectory, JointState, MotorCommand, PamState, PressureCommand,
+    RosType, Time,
+};
+use serde::{de::DeserializeOwned, Serialize};
+
+/// CDR little endian encapsulation.
+pub const CDR_LE: [u8; 4] = [0, 1, 0, 0];
+
+/// `m` as bag data.
+pub fn encode<M: Serialize>(m: &M) -> Result<Vec<u8>, String> {
+    let body = cdr_encoding::to_vec::<M, LittleEndian>(m).map_err(|e| e.to_string())?;
+    let mut out = Vec::with_capacity(body.len() + 4);
+    out.extend_from_slice(&CDR_LE);
+    out.extend_from_slice(&body);
+    Ok(out)
+}
+
+/// Bag data as `M` (classic CDR, either byte order).
+pub fn decode<M: DeserializeOwned>(data: &[u8]) -> Result<M, String> {
+    if data.len() < 4 {
+        return Err(format!(
+            "{} bytes: shorter than the CDR encapsulation header",
+            data.len()
+        ));
+    }
+    let r = match data[..2] {
+        [0, 1] => cdr_encoding::from_bytes::<M, LittleEndian>(&data[4..]),
+        [0, 0] => cdr_encoding::from_bytes::<M, BigEndian>(&data[4..]),
+        [a, b] => return Err(format!("encapsulation {a:02x}{b:02x} is not classic CDR")),
+        _ => unreachable!("two bytes"),
+    };
+    r.map(|(m, _)| m).map_err(|e| e.to_string())
+}
+
+/// A message whose stamp becomes the MCAP publish time.
+pub trait Stamped {
+    fn stamp(&self) -> Time;
+}
+
+macro_rules! stamped_by_header {
+    ($($t:ty),*) => {$(
+        impl Stamped for $t {
+            fn stamp(&self) -> Time {
+                self.header.stamp
+            }
+        }
+    )*};
+}
+stamped_by_header!(
+    JointState,
+    PamState,
+    PressureCommand,
+    MotorCommand,
+    HybridTrajectory,
+    DiagnosticArray
+);
+
+impl Stamped for Clock {
+    fn stamp(&self) -> Time {
+        self.clock
+    }
+}
+
+/// Nanoseconds of a stamp, 0 for one before the epoch.
+pub fn stamp_ns<M: Stamped>(m: &M) -> u64 {
+    m.stamp().to_nanos().max(0) as u64
+}
+
+/// `pkg/msg/Name` of a message type.
+pub fn type_name<M: RosType>() -> String {
+    format!("{}/msg/{}", M::PACKAGE, M::NAME)
+}
+
+/// The types the suite publishes, by bag type name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    JointState,
+    PamState,
+    PressureCommand,
+    MotorCommand,
+    HybridTrajectory,
+    DiagnosticArray,
+    Clock,
+}
+
+impl Kind {
+    pub const ALL: [Kind; 7] = [
+        Kind::JointState,
+        Kind::PamState,
+        Kind::PressureCommand,
+        Kind::MotorCommand,
+        Kind::HybridTrajectory,
+        Kind::DiagnosticArray,
+        Kind::Clock,
+    ];
+
+    pub fn type_name(self) -> String {
+        match self {
+            Kind::JointState => type_name::<JointState>(),
+            Kind::PamState => type_name::<PamState>(),
+            Kind::PressureCommand => type_name::<PressureCommand>(),
+            Kind::MotorCommand => type_name::<MotorCommand>(),
+            Kind::HybridTrajectory => type_name::<HybridTrajectory>(),
+            Kind::DiagnosticArray => type_name::<DiagnosticArray>(),
+            Kind::Clock => type_name::<Clock>(),
+        }
+    }
+
+    pub fn from_type_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.type_name() == name)
+    }
+
+    /// Whether `data` decodes as this type.
+    pub fn check(self, data: &[u8]) -> Result<(), String> {
+        match self {
+            Kind::JointState => decode::<JointState>(data).map(drop),
+            Kind::PamState => decode::<PamState>(data).map(drop),
+            Kind::PressureCommand => decode::<PressureCommand>(data).map(drop),
+            Kind::MotorCommand => decode::<MotorCommand>(data).map(drop),
+            Kind::HybridTrajectory => decode::<HybridTrajectory>(data).map(drop),
+            Kind::DiagnosticArray => decode::<DiagnosticArray>(data).map(drop),
+            Kind::Clock => decode::<Clock>(data).map(drop),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pe_hybrid_msgs::Header;
+
+    #[test]
+    fn encode_decode_round_trip_with_the_header_bytes() {
+        let js = JointState {
+            header: Header {
+                stamp: Time::new(3, 5),
+                frame_id: String::new(),
+            },
+            name: vec!["knee".into()],
+            position: vec![0.25],
+            velocity: vec![-1.0],
+            effort: vec![2.0],
+        };
+        let bytes = encode(&js).unwrap();
+        assert_eq!(bytes[..4], CDR_LE);
+        assert_eq!(decode::<JointState>(&bytes).unwrap(), js);
+        assert_eq!(stamp_ns(&js), 3_000_000_005);
+        assert!(decode::<JointState>(&bytes[..3]).is_err());
+        assert!(Kind::JointState.check(&bytes[..bytes.len() - 4]).is_err());
+        for k in Kind::ALL {
+            assert_eq!(Kind::from_type_name(&k.type_name()), Some(k));
+            assert!(
+                super::super::msgdefs::find(&k.type_name()).is_some(),
+                "{k:?}"
+            );
+        }
+    }
+}
