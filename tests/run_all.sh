@@ -33,9 +33,20 @@ if [ -x tests/interop/run_interop.sh ]; then
   echo "== interoperability with Cyclone DDS (Python peer)"
   cargo build --release -q -p pe_hybrid_nodes
   if ! isolated tests/interop/run_interop.sh target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
+  echo "== rosbag2 interoperability with rosbags (Python peer)"
+  if ! isolated tests/interop/run_bag_interop.sh target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
+  # The 10-minute figure is measured by hand (tests/soak_record.sh 10, see README); CI runs
+  # the same check for one minute.
+  echo "== nothing lost: 1 minute recorded at 250 Hz"
+  if isolated tests/soak_record.sh 1 target/release .venv/bin/python 2>&1 | tee "$log.soak"; then
+    echo "soak: 1 passed, 0 failed" >> "$log"
+  else
+    echo "soak: 0 passed, 1 failed" >> "$log"; status=1
+  fi
+  rm -f "$log.soak"
 fi
 # One closing line over every test binary.
-awk '/^test result:|^interop:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+awk '/^test result:|^interop:|^bag interop:|^soak:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      END { printf "tests: %d passed, %d failed\n", p, f }' "$log"
 rm -f "$log"
 exit "$status"

@@ -372,3 +372,69 @@ fn unwritable_outputs_are_named_errors() {
     .to_string();
     assert!(e.contains("zstd"), "{e}");
 }
+
+#[test]
+fn pe_bag_info_and_plot_from_the_command_line() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run");
+    write(
+        &dir,
+        BagOptions {
+            zstd: true,
+            ..BagOptions::default()
+        },
+    );
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pe_bag"))
+        .args(["info", "--json"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let info: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(info["messages"], 1001);
+    assert_eq!(info["topics"][0]["count"], 500);
+    assert_eq!(info["storage"], "mcap");
+
+    let prefix = tmp.path().join("fig");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pe_bag"))
+        .args(["plot", "-o"])
+        .arg(&prefix)
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let png = std::fs::read(prefix.with_extension("png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let svg = std::fs::read_to_string(prefix.with_extension("svg")).unwrap();
+    assert!(svg.contains("pressure [MPa]") && svg.contains("reference"));
+
+    // A bag with no joint states has nothing to plot: said, exit code 2.
+    let empty = tmp.path().join("empty");
+    BagWriter::create(&empty, BagOptions::default())
+        .unwrap()
+        .close()
+        .unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pe_bag"))
+        .arg("plot")
+        .arg(&empty)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no sensor_msgs/msg/JointState"));
+
+    // Nothing there at all.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pe_bag"))
+        .args(["info", "/nonexistent/bag"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/bag: no such bag"));
+}

@@ -159,6 +159,26 @@ def check(a):
     sys.exit(1 if bad else 0)
 
 
+def soak(a):
+    """Counts per topic, and gaps: the 250 Hz streams carry plant-step stamps (4 ms), so a
+    message lost between two recorded ones shows as a missing step."""
+    stamps = {}
+    with AnyReader([Path(a.bag)]) as reader:
+        for c, _t, raw in reader.messages():
+            m = reader.deserialize(raw, c.msgtype)
+            if hasattr(m, "header"):
+                stamps.setdefault(c.topic, []).append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
+            else:
+                stamps.setdefault(c.topic, []).append(None)
+    out = {}
+    for topic, s in stamps.items():
+        steps = sorted({round(x / 4_000_000) for x in s if x is not None})
+        out[topic] = {"count": len(s), "distinct_steps": len(steps),
+                      "missing_steps": (steps[-1] - steps[0] + 1 - len(steps)) if steps else 0,
+                      "first_step": steps[0] if steps else None, "last_step": steps[-1] if steps else None}
+    print(json.dumps(out))
+
+
 def main():
     p = argparse.ArgumentParser()
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -173,8 +193,10 @@ def main():
     c.add_argument("--storage", default="")
     c.add_argument("--min-files", type=int, default=1)
     c.add_argument("--our-layout", action="store_true", help="files named <dir>_<n>.<ext>, as ros2 bag names them")
+    s = sub.add_parser("soak")
+    s.add_argument("bag")
     a = p.parse_args()
-    write(a) if a.cmd == "write" else check(a)
+    {"write": write, "check": check, "soak": soak}[a.cmd](a)
 
 
 if __name__ == "__main__":

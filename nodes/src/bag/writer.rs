@@ -45,7 +45,7 @@ pub fn default_distro() -> String {
 }
 
 enum Open {
-    Mcap(McapFile),
+    Mcap(Box<McapFile>),
     Sqlite(SqliteFile),
 }
 
@@ -139,7 +139,7 @@ impl BagWriter {
         );
         let path = self.dir.join(&name);
         let mut open = match self.options.storage {
-            Storage::Mcap => Open::Mcap(McapFile::create(&path, self.options.zstd)?),
+            Storage::Mcap => Open::Mcap(Box::new(McapFile::create(&path, self.options.zstd)?)),
             Storage::Sqlite3 => Open::Sqlite(SqliteFile::create(&path, &self.options.ros_distro)?),
         };
         for (i, t) in self.topics.iter().enumerate() {

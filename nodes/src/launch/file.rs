@@ -307,6 +307,16 @@ mod tests {
             plant.argv
         );
         assert!(plant.argv.contains(&"__ns:=/pe_arm".to_string()));
+
+        // record:=true puts the recorder first, with its bag directory.
+        o.insert("record".to_string(), "true".to_string());
+        o.insert("bag".to_string(), "/tmp/b".to_string());
+        let lf = LaunchFile::load(&path, &o).unwrap();
+        assert_eq!(lf.nodes[0].exec, "recorder");
+        assert!(lf.nodes[0].argv.contains(&"output:=/tmp/b".to_string()));
+        assert_eq!(lf.nodes.len(), 5);
+        o.insert("record".to_string(), "maybe".to_string());
+        assert!(LaunchFile::load(&path, &o).unwrap_err().contains("maybe"));
     }
 
     #[test]

@@ -42,6 +42,11 @@ pub struct PlantBridgeParams {
     /// If set, on shutdown write the loop's timing figures (command latency, period jitter)
     /// as JSON to this file.
     pub stats_file: String,
+    /// Before the first step, wait until this many subscribers have matched both the joint
+    /// states and the PAM states (0: start at once). A volatile topic's samples published
+    /// before a subscriber is matched never reach it; a recorder that must hold every sample
+    /// of a run is started first and counted here.
+    pub wait_for_subscribers: u32,
     pub sim: SimConfig,
     pub model: ModelParams,
 }
@@ -58,6 +63,7 @@ impl Default for PlantBridgeParams {
             safe_together: true,
             joint_name: "knee".into(),
             stats_file: String::new(),
+            wait_for_subscribers: 0,
             sim: SimConfig::default(),
             model: ModelParams::default(),
         }
@@ -181,6 +187,34 @@ pub async fn run() -> Result<(), NodeError> {
     let mut mcmds = Box::pin(mcmd_sub.async_stream());
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
+    if params.wait_for_subscribers > 0 {
+        let n = params.wait_for_subscribers as usize;
+        log.info(&format!(
+            "waiting for {n} subscribers on the joint and PAM states"
+        ));
+        let mut poll = tokio::time::interval(Duration::from_millis(10));
+        let mut since = std::time::Instant::now();
+        loop {
+            tokio::select! {
+                _ = &mut shutdown => return Ok(()),
+                _ = poll.tick() => {}
+            }
+            let (js, pam) = (
+                js_pub.get_subscription_count(&rn.node),
+                pam_pub.get_subscription_count(&rn.node),
+            );
+            if js >= n && pam >= n {
+                log.info(&format!(
+                    "{js} subscribers on the joint states, {pam} on the PAM states: starting"
+                ));
+                break;
+            }
+            if since.elapsed() > Duration::from_secs(10) {
+                log.warn(&format!("still waiting: {js} subscribers on the joint states, {pam} on the PAM states, of {n}"));
+                since = std::time::Instant::now();
+            }
+        }
+    }
     let mut ticker = tokio::time::interval(Duration::from_secs_f64(dt));
     // Burst: after a stall the plant catches up, so plant time keeps pace with the wall clock.
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
@@ -233,14 +267,28 @@ pub async fn run() -> Result<(), NodeError> {
             velocity: vec![m.theta_dot],
             effort: vec![m.total_torque()],
         });
-        for (ok, n) in [
-            (pam_ok.is_ok(), &mut published.1),
-            (js_ok.is_ok(), &mut published.0),
+        for (what, r, n) in [
+            (
+                "PAM state",
+                pam_ok.map_err(|e| format!("{e:?}")),
+                &mut published.1,
+            ),
+            (
+                "joint state",
+                js_ok.map_err(|e| format!("{e:?}")),
+                &mut published.0,
+            ),
         ] {
-            if ok {
-                *n += 1;
-            } else {
-                publish_failures += 1;
+            match r {
+                Ok(()) => *n += 1,
+                Err(e) => {
+                    publish_failures += 1;
+                    if publish_failures <= 5 || publish_failures % 1000 == 0 {
+                        log.warn(&format!(
+                            "step {step}: could not publish the {what} ({e}); {publish_failures} failures so far"
+                        ));
+                    }
+                }
             }
         }
         if params.publish_clock {

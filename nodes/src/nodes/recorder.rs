@@ -365,3 +365,89 @@ pub async fn run() -> Result<(), NodeError> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn resolve(n: &str) -> Result<String, String> {
+        Ok(if n.starts_with('/') {
+            n.to_string()
+        } else {
+            format!("/pe_arm/{n}")
+        })
+    }
+
+    #[test]
+    fn topics_select_by_relative_or_absolute_name_and_unknown_ones_are_named() {
+        let all = select_topics(&[], resolve).unwrap();
+        assert_eq!(all.len(), SUITE_TOPICS.len());
+        assert_eq!(all[0].0, "/pe_arm/joint_states");
+        let some = select_topics(
+            &[
+                "joint_states".into(),
+                "/pe_arm/pam/state".into(),
+                "joint_states".into(),
+            ],
+            resolve,
+        )
+        .unwrap();
+        assert_eq!(
+            some.iter().map(|t| t.0.as_str()).collect::<Vec<_>>(),
+            ["/pe_arm/joint_states", "/pe_arm/pam/state"]
+        );
+        let e = select_topics(&["/tf".into()], resolve).unwrap_err();
+        assert!(
+            e.contains("`/tf`") && e.contains("/pe_arm/joint_states"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn bad_parameters_are_named() {
+        let ok = RecorderParams::default();
+        assert!(ok.validate().is_ok());
+        for (p, key) in [
+            (
+                RecorderParams {
+                    storage: "rosbag1".into(),
+                    ..ok.clone()
+                },
+                "storage",
+            ),
+            (
+                RecorderParams {
+                    compression: "lz4".into(),
+                    ..ok.clone()
+                },
+                "compression",
+            ),
+            (
+                RecorderParams {
+                    storage: "sqlite3".into(),
+                    compression: "zstd".into(),
+                    ..ok.clone()
+                },
+                "compression",
+            ),
+            (
+                RecorderParams {
+                    max_bag_duration: -1.0,
+                    ..ok.clone()
+                },
+                "max_bag_duration",
+            ),
+            (
+                RecorderParams {
+                    topics: vec![" ".into()],
+                    ..ok.clone()
+                },
+                "topics",
+            ),
+        ] {
+            let e = p.validate().unwrap_err();
+            assert!(e.contains(key), "{e}");
+        }
+        assert!(ok.output_dir().to_string_lossy().starts_with("rosbag2_20"));
+    }
+}

@@ -93,8 +93,11 @@ pub fn series_from_bag(bag: &mut BagReader) -> Result<Series, String> {
     };
     let mut s = Series {
         title: format!(
-            "{}: {} joint states over {:.1} s, {} plan(s)",
-            bag.path.display(),
+            "bag {}: {} joint states over {:.1} s, {} plan(s)",
+            bag.path.file_name().map_or_else(
+                || bag.path.display().to_string(),
+                |n| n.to_string_lossy().into_owned()
+            ),
             states.len(),
             (states[states.len() - 1].0 - t0) as f64 * 1e-9,
             plans.len()

@@ -165,9 +165,10 @@ fn draw_on<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, s: &Series) -> Resu
         &panels[0],
         &s.t,
         "angle [deg]",
+        // The reference on top: it stays visible where the tracking is close.
         &[
-            ("reference", &theta_ref, BLACK, true),
             ("angle", &theta, blue, false),
+            ("reference", &theta_ref, BLACK, true),
         ],
     )?;
     panel(

@@ -127,6 +127,12 @@ pub fn overlay(flat: &mut Flat, key: &str, value: Value, origin: &str) -> Result
         });
     }
     let old = &flat[key];
+    // `-p name:=` (nothing) for a string is the empty string, as in rclcpp.
+    let value = if old.is_string() && value.is_null() {
+        Value::String(String::new())
+    } else {
+        value
+    };
     let same_kind = match (old, &value) {
         (Value::Null, _) => true, // an optional value
         (_, Value::Null) => old.is_null(),

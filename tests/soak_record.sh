@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# Nothing lost: the simulated arm in real time (plant bridge, both controllers, planner) with
+# a recorder, for MINUTES (default 10) at 250 Hz, executing a 2 Hz swing every 30 s. Then the
+# bag's count per topic is compared with what each publisher says it published (the bridge's
+# stats file, the controllers' shutdown lines), and the plant-step stamps of the 250 Hz
+# streams are checked for gaps (with rosbags, an independent reader).
+#   tests/soak_record.sh [MINUTES] [BIN_DIR] [PYTHON]
+# Prints one line per topic and `soak: ok` or `soak: FAIL ...`; exit code 0 only if nothing
+# was lost. Runs in a private network namespace with only lo.
+set -uo pipefail
+ROOT=$(cd "$(dirname "$0")/.." && pwd)
+MIN=${1:-10}
+BIN=$(cd "${2:-${PE_BIN_DIR:-$ROOT/target/release}}" && pwd) || exit 2
+PY=${3:-${PYTHON:-$ROOT/.venv/bin/python}}
+if [ -z "${PE_SOAK_NETNS:-}" ]; then
+  ns=(unshare --net); [ "$(id -u)" -eq 0 ] || ns=(unshare --map-root-user --net)
+  exec env PE_SOAK_NETNS=1 "${ns[@]}" -- bash -c 'ip link set lo up && exec bash "$0" "$@"' "$0" "$MIN" "$BIN" "$PY"
+fi
+export ROS_DOMAIN_ID=19 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_LOCALHOST_ONLY=1
+W=$(mktemp -d /tmp/pe_soak.XXXXXX)
+P="$ROOT/params/pe_arm.yaml"
+declare -A PID
+trap 'for p in "${PID[@]}"; do kill -KILL "$p" 2>/dev/null; done' EXIT
+"$BIN/recorder" --ros-args -p "output:=$W/bag" -p progress_period:=60.0 > "$W/recorder.log" 2>&1 & PID[recorder]=$!
+sleep 3  # matched before the first sample
+for n in pam_converter motor_stabilizer planner; do
+  "$BIN/$n" --ros-args --params-file "$P" > "$W/$n.log" 2>&1 & PID[$n]=$!
+done
+sleep 2
+# Four subscribers on each state topic: both controllers, the planner and the recorder.
+"$BIN/plant_bridge" --ros-args --params-file "$P" -p "stats_file:=$W/bridge.json" -p wait_for_subscribers:=4 > "$W/plant_bridge.log" 2>&1 & PID[plant_bridge]=$!
+end=$((SECONDS + MIN * 60))
+requests=0
+while ((SECONDS < end - 10)); do
+  "$BIN/pe_request" swing --freq 2 --json --timeout 20 >> "$W/requests.jsonl" 2>>"$W/requests.err" && requests=$((requests + 1))
+  left=$((end - SECONDS)); ((left > 0)) && sleep $((left < 30 ? left : 30))
+done
+while ((SECONDS < end)); do sleep 1; done
+# Stop the publishers first (the bridge, then the controllers), the recorder last.
+stop() { kill -INT "${PID[$1]}"; wait "${PID[$1]}"; unset "PID[$1]"; }
+stop plant_bridge; sleep 1
+stop pam_converter; stop motor_stabilizer; stop planner; sleep 2
+stop recorder
+counts=$("$PY" "$ROOT/tests/interop/bag_peer.py" soak "$W/bag")
+"$PY" - "$W" "$counts" "$requests" <<'PYEOF'
+import json, re, sys
+w, counts, requests = sys.argv[1], json.loads(sys.argv[2]), int(sys.argv[3])
+bridge = json.load(open(f"{w}/bridge.json"))
+def shutdown_count(node):
+    m = re.findall(r"published (\d+) commands, (\d+) failed", open(f"{w}/{node}.log").read())
+    return (int(m[-1][0]), int(m[-1][1])) if m else (None, None)
+published = {
+    "/pe_arm/joint_states": (bridge["joint_states_published"], bridge["publish_failures"]),
+    "/pe_arm/pam/state": (bridge["pam_states_published"], bridge["publish_failures"]),
+    "/pe_arm/pam/pressure_command": shutdown_count("pam_converter"),
+    "/pe_arm/motor/torque_command": shutdown_count("motor_stabilizer"),
+}
+bad = []
+for topic, (n, failed) in published.items():
+    c = counts.get(topic, {"count": 0, "missing_steps": None})
+    print(f"{topic}: published {n} (failed {failed}), in the bag {c['count']}, missing steps {c.get('missing_steps')}")
+    if n is None or c["count"] != n:
+        bad.append(f"{topic}: {c['count']} in the bag, {n} published")
+    if c.get("missing_steps"):
+        bad.append(f"{topic}: {c['missing_steps']} plant steps missing")
+    if failed:
+        bad.append(f"{topic}: {failed} publications failed")
+for topic in ("/pe_arm/planner/trajectory", "/diagnostics"):
+    print(f"{topic}: in the bag {counts.get(topic, {}).get('count', 0)}")
+print(f"swing requests executed: {requests}")
+print("soak: ok" if not bad else "soak: FAIL " + "; ".join(bad))
+sys.exit(1 if bad else 0)
+PYEOF
+rc=$?
+echo "(bag and logs: $W)"
+exit $rc
