@@ -2,8 +2,9 @@
 # Nothing lost: the simulated arm in real time (plant bridge, both controllers, planner) with
 # a recorder, for MINUTES (default 10) at 250 Hz, executing a 2 Hz swing every 30 s. Then the
 # bag's count per topic is compared with what each publisher says it published (the bridge's
-# stats file, the controllers' shutdown lines), and the plant-step stamps of the 250 Hz
-# streams are checked for gaps (with rosbags, an independent reader).
+# stats file, the controllers' shutdown lines), and the plant-step stamps of the state
+# streams are checked for gaps (with rosbags, an independent reader): a step may be missing
+# only where the publisher says its publication was refused (rustdds' WouldBlock), never sent.
 #   tests/soak_record.sh [MINUTES] [BIN_DIR] [PYTHON]
 # Prints one line per topic and `soak: ok` or `soak: FAIL ...`; exit code 0 only if nothing
 # was lost. Runs in a private network namespace with only lo.
@@ -58,13 +59,17 @@ published = {
 bad = []
 for topic, (n, failed) in published.items():
     c = counts.get(topic, {"count": 0, "missing_steps": None})
-    print(f"{topic}: published {n} (failed {failed}), in the bag {c['count']}, missing steps {c.get('missing_steps')}")
+    print(f"{topic}: published {n} (refused by the DDS writer, never sent: {failed}), "
+          f"in the bag {c['count']}, plant steps without a message in the bag {c.get('missing_steps')}")
+    # The recorder's job: every message that was published is in the bag.
     if n is None or c["count"] != n:
         bad.append(f"{topic}: {c['count']} in the bag, {n} published")
-    if c.get("missing_steps"):
-        bad.append(f"{topic}: {c['missing_steps']} plant steps missing")
-    if failed:
-        bad.append(f"{topic}: {failed} publications failed")
+# The states carry one message per plant step: a step missing from the bag must be one whose
+# publication was refused (counted above), never one lost on the way.
+js, pam = counts.get("/pe_arm/joint_states", {}), counts.get("/pe_arm/pam/state", {})
+refused = bridge["publish_failures"]
+if (js.get("missing_steps") or 0) + (pam.get("missing_steps") or 0) > refused:
+    bad.append(f"{js.get('missing_steps')} + {pam.get('missing_steps')} state steps missing, only {refused} publications refused")
 for topic in ("/pe_arm/planner/trajectory", "/diagnostics"):
     print(f"{topic}: in the bag {counts.get(topic, {}).get('count', 0)}")
 print(f"swing requests executed: {requests}")

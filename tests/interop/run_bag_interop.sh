@@ -3,8 +3,9 @@
 # (bag_peer.py), over DDS on loopback:
 #   record_<kind>     one replay of a rosbags-written MCAP bag, recorded at once into every kind
 #                     of bag we write (mcap; mcap+zstd split by size; sqlite3; sqlite3 split by
-#                     duration): rosbags opens each with no types registered and decodes
-#                     exactly the values that were published, every message of them
+#                     duration; and mcap from a --fast replay): rosbags opens each with no
+#                     types registered and decodes exactly the values that were published,
+#                     every message of them
 #   replay_remapped   a rosbags-written sqlite3 bag replayed with topic remapping into a
 #                     recorder in another namespace: same values, on the new names
 #   corrupt_bags      truncated MCAP and sqlite3 files: pe_bag fails with exit 2 naming the file
@@ -69,17 +70,26 @@ recorder sqlsplit -p "output:=$W/b_sqlsplit" -p storage:=sqlite3 -p max_bag_dura
 sleep 2
 play=$("$BIN/pe_bag" play "$W/src_mcap" --delay 2 --json 2>"$W/play1.err")
 sleep 1
-for k in mcap zstd sql sqlsplit; do
-  stop "$k"; rc=$RC
-  case $k in mcap) opts=(--storage mcap) ;; zstd) opts=(--storage mcap --min-files 3) ;;
+check_kind() {  # check_kind KEY: stops recorder KEY and checks its bag against src.json
+  local k=$1 opts out why
+  stop "$k"; local rc=$RC
+  case $k in mcap | fast) opts=(--storage mcap) ;; zstd) opts=(--storage mcap --min-files 3) ;;
     sql) opts=(--storage sqlite3) ;; sqlsplit) opts=(--storage sqlite3 --min-files 3) ;; esac
   out=$(peer check "$W/b_$k" --expect "$W/src.json" --our-layout "${opts[@]}")
   why=""
   [ "$rc" = 0 ] || why="recorder exited $rc: $(tail -2 "$W/rec_$k.log")"
   echo "$out" | grep -q '"failures": \[\]' || why="${why:+$why; }$(echo "$out" | "$PY" -c 'import json,sys; print("; ".join(json.load(sys.stdin)["failures"])[:600])')"
   report "record_$k" "$why" "$out" "$(grep -h 'closed' "$W/rec_$k.log" | tail -1)"
-done
+}
+for k in mcap zstd sql sqlsplit; do check_kind "$k"; done
 echo "    play: $play"
+# ... and the same bag as fast as the subscriber acknowledges.
+recorder fast -p "output:=$W/b_fast"
+sleep 2
+fast=$("$BIN/pe_bag" play "$W/src_mcap" --fast --delay 2 --json 2>"$W/play_fast.err")
+sleep 1
+check_kind fast
+echo "    play --fast: $fast"
 
 # --- a rosbags sqlite3 bag, replayed remapped into /replay --------------------------------------
 remaps=() renames=()
