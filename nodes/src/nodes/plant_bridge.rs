@@ -283,7 +283,7 @@ pub async fn run() -> Result<(), NodeError> {
                 Ok(()) => *n += 1,
                 Err(e) => {
                     publish_failures += 1;
-                    if publish_failures <= 5 || publish_failures % 1000 == 0 {
+                    if publish_failures <= 5 || publish_failures.is_multiple_of(1000) {
                         log.warn(&format!(
                             "step {step}: could not publish the {what} ({e}); {publish_failures} failures so far"
                         ));
