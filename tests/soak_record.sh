@@ -13,10 +13,8 @@ ROOT=$(cd "$(dirname "$0")/.." && pwd)
 MIN=${1:-10}
 BIN=$(cd "${2:-${PE_BIN_DIR:-$ROOT/target/release}}" && pwd) || exit 2
 PY=${3:-${PYTHON:-$ROOT/.venv/bin/python}}
-if [ -z "${PE_SOAK_NETNS:-}" ]; then
-  ns=(unshare --net); [ "$(id -u)" -eq 0 ] || ns=(unshare --map-root-user --net)
-  exec env PE_SOAK_NETNS=1 "${ns[@]}" -- bash -c 'ip link set lo up && exec bash "$0" "$@"' "$0" "$MIN" "$BIN" "$PY"
-fi
+source "$ROOT/tests/interop/netns.sh"
+in_loopback_netns "$0" "$MIN" "$BIN" "$PY"
 export ROS_DOMAIN_ID=19 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_LOCALHOST_ONLY=1
 W=$(mktemp -d /tmp/pe_soak.XXXXXX)
 P="$ROOT/params/pe_arm.yaml"

@@ -373,6 +373,13 @@ fn unwritable_outputs_are_named_errors() {
     assert!(e.contains("zstd"), "{e}");
 }
 
+fn pe_bag(args: &[&std::ffi::OsStr]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_pe_bag"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn pe_bag_info_and_plot_from_the_command_line() {
     let tmp = tempfile::tempdir().unwrap();
@@ -384,11 +391,7 @@ fn pe_bag_info_and_plot_from_the_command_line() {
             ..BagOptions::default()
         },
     );
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pe_bag"))
-        .args(["info", "--json"])
-        .arg(&dir)
-        .output()
-        .unwrap();
+    let out = pe_bag(&["info".as_ref(), "--json".as_ref(), dir.as_os_str()]);
     assert!(
         out.status.success(),
         "{}",
@@ -400,12 +403,12 @@ fn pe_bag_info_and_plot_from_the_command_line() {
     assert_eq!(info["storage"], "mcap");
 
     let prefix = tmp.path().join("fig");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pe_bag"))
-        .args(["plot", "-o"])
-        .arg(&prefix)
-        .arg(&dir)
-        .output()
-        .unwrap();
+    let out = pe_bag(&[
+        "plot".as_ref(),
+        "-o".as_ref(),
+        prefix.as_os_str(),
+        dir.as_os_str(),
+    ]);
     assert!(
         out.status.success(),
         "{}",
@@ -422,19 +425,12 @@ fn pe_bag_info_and_plot_from_the_command_line() {
         .unwrap()
         .close()
         .unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pe_bag"))
-        .arg("plot")
-        .arg(&empty)
-        .output()
-        .unwrap();
+    let out = pe_bag(&["plot".as_ref(), empty.as_os_str()]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no sensor_msgs/msg/JointState"));
 
     // Nothing there at all.
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pe_bag"))
-        .args(["info", "/nonexistent/bag"])
-        .output()
-        .unwrap();
+    let out = pe_bag(&["info".as_ref(), "/nonexistent/bag".as_ref()]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/bag: no such bag"));
 }

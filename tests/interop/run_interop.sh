@@ -22,14 +22,8 @@ PY=${2:-${PYTHON:-$ROOT/.venv/bin/python}}
 case $PY in */*) PY=$(cd "$(dirname "$PY")" && pwd)/$(basename "$PY") ;; esac  # peers run from $HERE
 BIN=$(cd "$BIN" 2>/dev/null && pwd) || { echo "error: no binary directory ${1:-${PE_BIN_DIR:-$ROOT/target/release}}" >&2; exit 2; }
 
-# --- loopback-only network namespace ----------------------------------------------------------
-only_lo() { [ "$(ip -o link show | awk -F': ' '{sub(/@.*/, "", $2); print $2}' | sort -u | tr '\n' ' ')" = "lo " ]; }
-if ! only_lo; then
-  [ -z "${PE_INTEROP_NETNS:-}" ] || { echo "error: still see interfaces other than lo after unshare" >&2; exit 2; }
-  ns=(unshare --net); [ "$(id -u)" -eq 0 ] || ns=(unshare --map-root-user --net)
-  exec env PE_INTEROP_NETNS=1 "${ns[@]}" -- bash -c 'ip link set lo up && exec bash "$0" "$@"' "$0" "$BIN" "$PY"
-fi
-ip link set lo up 2>/dev/null || true
+source "$HERE/netns.sh"
+in_loopback_netns "$0" "$BIN" "$PY"
 
 for n in planner plant_bridge pam_converter motor_stabilizer; do
   [ -x "$BIN/$n" ] || { echo "error: $BIN/$n is missing" >&2; exit 2; }
