@@ -23,8 +23,7 @@ echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== cargo clippy"
 cargo clippy --workspace --all-targets -q -- -D warnings
-echo "== build"
-cargo build --workspace --all-targets -q
+# (clippy has type-checked every target, benches included; the tests build what they run)
 echo "== tests, DDS ones included (network namespace with loopback only)"
 log=$(mktemp)
 status=0
