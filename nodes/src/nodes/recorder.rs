@@ -108,6 +108,10 @@ impl RecorderParams {
     }
 }
 
+/// History of the recorder's readers (keep last): 40 s of a 250 Hz topic, so a burst (after a
+/// stall, or a `pe_bag play --fast`) is kept until taken, never overwritten.
+const READER_DEPTH: usize = 10_000;
+
 /// One subscription of whichever suite type.
 enum AnySub {
     JointState(Subscription<JointState>),
@@ -162,7 +166,7 @@ impl AnySub {
         let q = if t.qos.transient_local {
             qos::latched()
         } else {
-            qos::reliable(1000)
+            qos::reliable(READER_DEPTH)
         };
         Ok(match t.kind {
             Kind::JointState => AnySub::JointState(ros.subscription(t.name, q)?),
