@@ -114,19 +114,6 @@ impl Kind {
     pub fn from_type_name(name: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|k| k.type_name() == name)
     }
-
-    /// Whether `data` decodes as this type.
-    pub fn check(self, data: &[u8]) -> Result<(), String> {
-        match self {
-            Kind::JointState => decode::<JointState>(data).map(drop),
-            Kind::PamState => decode::<PamState>(data).map(drop),
-            Kind::PressureCommand => decode::<PressureCommand>(data).map(drop),
-            Kind::MotorCommand => decode::<MotorCommand>(data).map(drop),
-            Kind::HybridTrajectory => decode::<HybridTrajectory>(data).map(drop),
-            Kind::DiagnosticArray => decode::<DiagnosticArray>(data).map(drop),
-            Kind::Clock => decode::<Clock>(data).map(drop),
-        }
-    }
 }
 
 #[cfg(test)]
@@ -151,7 +138,7 @@ mod tests {
         assert_eq!(decode::<JointState>(&bytes).unwrap(), js);
         assert_eq!(stamp_ns(&js), 3_000_000_005);
         assert!(decode::<JointState>(&bytes[..3]).is_err());
-        assert!(Kind::JointState.check(&bytes[..bytes.len() - 4]).is_err());
+        assert!(decode::<JointState>(&bytes[..bytes.len() - 4]).is_err());
         for k in Kind::ALL {
             assert_eq!(Kind::from_type_name(&k.type_name()), Some(k));
             assert!(

@@ -119,10 +119,6 @@ impl BagWriter {
         Ok(w)
     }
 
-    pub fn dir(&self) -> &Path {
-        &self.dir
-    }
-
     fn base(&self) -> String {
         self.dir
             .file_name()
@@ -208,15 +204,6 @@ impl BagWriter {
         f.last = f.last.max(m.log_time);
         f.count += 1;
         Ok(())
-    }
-
-    /// Messages written per topic.
-    pub fn counts(&self) -> &[u64] {
-        &self.counts
-    }
-
-    pub fn topics(&self) -> &[TopicInfo] {
-        &self.topics
     }
 
     fn finish_current(&mut self) -> Result<(), BagError> {
