@@ -76,43 +76,48 @@ pub fn type_name<M: RosType>() -> String {
     format!("{}/msg/{}", M::PACKAGE, M::NAME)
 }
 
-/// The types the suite publishes, by bag type name.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Kind {
-    JointState,
-    PamState,
-    PressureCommand,
-    MotorCommand,
-    HybridTrajectory,
-    DiagnosticArray,
-    Clock,
+/// Calls `$m!` with every message type the suite publishes (each also the name of its
+/// [`Kind`]): the one list the recorder's subscriptions and the player's publishers are
+/// generated from.
+#[macro_export]
+macro_rules! with_suite_types {
+    ($m:ident) => {
+        $m!(
+            JointState,
+            PamState,
+            PressureCommand,
+            MotorCommand,
+            HybridTrajectory,
+            DiagnosticArray,
+            Clock
+        );
+    };
 }
 
-impl Kind {
-    pub const ALL: [Kind; 7] = [
-        Kind::JointState,
-        Kind::PamState,
-        Kind::PressureCommand,
-        Kind::MotorCommand,
-        Kind::HybridTrajectory,
-        Kind::DiagnosticArray,
-        Kind::Clock,
-    ];
-
-    pub fn type_name(self) -> String {
-        match self {
-            Kind::JointState => type_name::<JointState>(),
-            Kind::PamState => type_name::<PamState>(),
-            Kind::PressureCommand => type_name::<PressureCommand>(),
-            Kind::MotorCommand => type_name::<MotorCommand>(),
-            Kind::HybridTrajectory => type_name::<HybridTrajectory>(),
-            Kind::DiagnosticArray => type_name::<DiagnosticArray>(),
-            Kind::Clock => type_name::<Clock>(),
+macro_rules! kinds {
+    ($($t:ident),*) => {
+        /// The types the suite publishes, by bag type name.
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        pub enum Kind {
+            $($t),*
         }
-    }
 
+        impl Kind {
+            pub const ALL: &'static [Kind] = &[$(Kind::$t),*];
+
+            pub fn type_name(self) -> String {
+                match self {
+                    $(Kind::$t => type_name::<$t>()),*
+                }
+            }
+        }
+    };
+}
+with_suite_types!(kinds);
+
+impl Kind {
     pub fn from_type_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|k| k.type_name() == name)
+        Self::ALL.iter().copied().find(|k| k.type_name() == name)
     }
 }
 
@@ -139,7 +144,7 @@ mod tests {
         assert_eq!(stamp_ns(&js), 3_000_000_005);
         assert!(decode::<JointState>(&bytes[..3]).is_err());
         assert!(decode::<JointState>(&bytes[..bytes.len() - 4]).is_err());
-        for k in Kind::ALL {
+        for &k in Kind::ALL {
             assert_eq!(Kind::from_type_name(&k.type_name()), Some(k));
             assert!(
                 super::super::msgdefs::find(&k.type_name()).is_some(),

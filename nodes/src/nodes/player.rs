@@ -43,16 +43,6 @@ pub struct PlayReport {
     pub interrupted: bool,
 }
 
-enum AnyPub {
-    JointState(Publisher<JointState>),
-    PamState(Publisher<PamState>),
-    PressureCommand(Publisher<PressureCommand>),
-    MotorCommand(Publisher<MotorCommand>),
-    HybridTrajectory(Publisher<HybridTrajectory>),
-    DiagnosticArray(Publisher<DiagnosticArray>),
-    Clock(Publisher<Clock>),
-}
-
 fn send<M: DeserializeOwned + Serialize + std::fmt::Debug>(
     p: &Publisher<M>,
     data: &[u8],
@@ -70,47 +60,36 @@ fn send<M: DeserializeOwned + Serialize + std::fmt::Debug>(
     Err("publish: subscribers did not acknowledge for 10 s".into())
 }
 
-impl AnyPub {
-    fn new(
-        ros: &mut RosNode<NoParams>,
-        name: &str,
-        kind: Kind,
-        t: &TopicInfo,
-    ) -> Result<Self, String> {
-        // As offered when recorded; a bag without QoS gets the suite's (the plan latched).
-        let latched = if t.offered_qos.is_empty() {
-            kind == Kind::HybridTrajectory
-        } else {
-            t.offered_qos.iter().any(|q| q.transient_local)
-        };
-        let q = if latched {
-            qos::latched()
-        } else {
-            qos::stream()
-        };
-        Ok(match kind {
-            Kind::JointState => AnyPub::JointState(ros.publisher(name, q)?),
-            Kind::PamState => AnyPub::PamState(ros.publisher(name, q)?),
-            Kind::PressureCommand => AnyPub::PressureCommand(ros.publisher(name, q)?),
-            Kind::MotorCommand => AnyPub::MotorCommand(ros.publisher(name, q)?),
-            Kind::HybridTrajectory => AnyPub::HybridTrajectory(ros.publisher(name, q)?),
-            Kind::DiagnosticArray => AnyPub::DiagnosticArray(ros.publisher(name, q)?),
-            Kind::Clock => AnyPub::Clock(ros.publisher(name, q)?),
-        })
-    }
-
-    fn send(&self, data: &[u8]) -> Result<(), String> {
-        match self {
-            AnyPub::JointState(p) => send(p, data),
-            AnyPub::PamState(p) => send(p, data),
-            AnyPub::PressureCommand(p) => send(p, data),
-            AnyPub::MotorCommand(p) => send(p, data),
-            AnyPub::HybridTrajectory(p) => send(p, data),
-            AnyPub::DiagnosticArray(p) => send(p, data),
-            AnyPub::Clock(p) => send(p, data),
+macro_rules! any_pub {
+    ($($t:ident),*) => {
+        /// One publisher of whichever suite type.
+        enum AnyPub {
+            $($t(Publisher<$t>)),*
         }
-    }
+
+        impl AnyPub {
+            fn new(ros: &mut RosNode<NoParams>, name: &str, kind: Kind, t: &TopicInfo) -> Result<Self, String> {
+                // As offered when recorded; a bag without QoS gets the suite's (the plan latched).
+                let latched = if t.offered_qos.is_empty() {
+                    kind == Kind::HybridTrajectory
+                } else {
+                    t.offered_qos.iter().any(|q| q.transient_local)
+                };
+                let q = if latched { qos::latched() } else { qos::stream() };
+                Ok(match kind {
+                    $(Kind::$t => AnyPub::$t(ros.publisher(name, q)?)),*
+                })
+            }
+
+            fn send(&self, data: &[u8]) -> Result<(), String> {
+                match self {
+                    $(AnyPub::$t(p) => send(p, data)),*
+                }
+            }
+        }
+    };
 }
+crate::with_suite_types!(any_pub);
 
 /// Parses `from:=to`.
 pub fn parse_remap(s: &str) -> Result<(String, String), String> {

@@ -112,17 +112,6 @@ impl RecorderParams {
 /// stall, or a `pe_bag play --fast`) is kept until taken, never overwritten.
 const READER_DEPTH: usize = 10_000;
 
-/// One subscription of whichever suite type.
-enum AnySub {
-    JointState(Subscription<JointState>),
-    PamState(Subscription<PamState>),
-    PressureCommand(Subscription<PressureCommand>),
-    MotorCommand(Subscription<MotorCommand>),
-    HybridTrajectory(Subscription<HybridTrajectory>),
-    DiagnosticArray(Subscription<DiagnosticArray>),
-    Clock(Subscription<Clock>),
-}
-
 /// What the subscriptions yield: a message ready for the bag, or a sample that did not
 /// decode (counted and reported, not dropped silently).
 enum Taken {
@@ -160,37 +149,30 @@ where
         .boxed()
 }
 
-impl AnySub {
-    fn new(ros: &mut RosNode<RecorderParams>, t: &SuiteTopic) -> Result<Self, String> {
-        // Deep reader histories: a burst after a stall is kept, not overwritten.
-        let q = if t.qos.transient_local {
-            qos::latched()
-        } else {
-            qos::reliable(READER_DEPTH)
-        };
-        Ok(match t.kind {
-            Kind::JointState => AnySub::JointState(ros.subscription(t.name, q)?),
-            Kind::PamState => AnySub::PamState(ros.subscription(t.name, q)?),
-            Kind::PressureCommand => AnySub::PressureCommand(ros.subscription(t.name, q)?),
-            Kind::MotorCommand => AnySub::MotorCommand(ros.subscription(t.name, q)?),
-            Kind::HybridTrajectory => AnySub::HybridTrajectory(ros.subscription(t.name, q)?),
-            Kind::DiagnosticArray => AnySub::DiagnosticArray(ros.subscription(t.name, q)?),
-            Kind::Clock => AnySub::Clock(ros.subscription(t.name, q)?),
-        })
-    }
-
-    fn stream(&self, topic: usize) -> BoxStream<'_, Taken> {
-        match self {
-            AnySub::JointState(s) => stream_of(s, topic),
-            AnySub::PamState(s) => stream_of(s, topic),
-            AnySub::PressureCommand(s) => stream_of(s, topic),
-            AnySub::MotorCommand(s) => stream_of(s, topic),
-            AnySub::HybridTrajectory(s) => stream_of(s, topic),
-            AnySub::DiagnosticArray(s) => stream_of(s, topic),
-            AnySub::Clock(s) => stream_of(s, topic),
+macro_rules! any_sub {
+    ($($t:ident),*) => {
+        /// One subscription of whichever suite type.
+        enum AnySub {
+            $($t(Subscription<$t>)),*
         }
-    }
+
+        impl AnySub {
+            fn new(ros: &mut RosNode<RecorderParams>, t: &SuiteTopic) -> Result<Self, String> {
+                let q = if t.qos.transient_local { qos::latched() } else { qos::reliable(READER_DEPTH) };
+                Ok(match t.kind {
+                    $(Kind::$t => AnySub::$t(ros.subscription(t.name, q)?)),*
+                })
+            }
+
+            fn stream(&self, topic: usize) -> BoxStream<'_, Taken> {
+                match self {
+                    $(AnySub::$t(s) => stream_of(s, topic)),*
+                }
+            }
+        }
+    };
 }
+crate::with_suite_types!(any_sub);
 
 /// The suite topics `wanted` names (all when empty), each with its absolute name; an unknown
 /// name is an error listing the known ones.
