@@ -11,9 +11,8 @@
 set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 MIN=${1:-10}
-BIN=$(cd "${2:-${PE_BIN_DIR:-$ROOT/target/release}}" && pwd) || exit 2
-PY=${3:-${PYTHON:-$ROOT/.venv/bin/python}}
-source "$ROOT/tests/interop/netns.sh"
+source "$ROOT/tests/interop/common.sh"
+bins_and_python "${2:-}" "${3:-}"
 in_loopback_netns "$0" "$MIN" "$BIN" "$PY"
 export ROS_DOMAIN_ID=19 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_LOCALHOST_ONLY=1
 W=$(mktemp -d /tmp/pe_soak.XXXXXX)

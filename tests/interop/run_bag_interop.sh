@@ -19,13 +19,8 @@
 set -uo pipefail
 HERE=$(cd "$(dirname "$0")" && pwd)
 ROOT=$(cd "$HERE/../.." && pwd)
-BIN=${1:-${PE_BIN_DIR:-$ROOT/target/release}}
-PY=${2:-${PYTHON:-$ROOT/.venv/bin/python}}
-[ -n "${2:-${PYTHON:-}}" ] || [ -x "$PY" ] || PY=python3
-case $PY in */*) PY=$(cd "$(dirname "$PY")" && pwd)/$(basename "$PY") ;; esac
-BIN=$(cd "$BIN" 2>/dev/null && pwd) || { echo "error: no binary directory" >&2; exit 2; }
-
-source "$HERE/netns.sh"
+source "$HERE/common.sh"
+bins_and_python "${1:-}" "${2:-}"
 in_loopback_netns "$0" "$BIN" "$PY"
 for n in recorder pe_bag plant_bridge pam_converter motor_stabilizer; do
   [ -x "$BIN/$n" ] || { echo "error: $BIN/$n is missing" >&2; exit 2; }
