@@ -1,10 +1,24 @@
-# The pe_hybrid suite on the simulated arm, in the ROS 2 YAML launch format.
+# The pe_hybrid suite, in the ROS 2 YAML launch format: on the simulated arm (default), on
+# the real arm's I/O board (plant:=hardware board:=HOST:PORT), or on the board emulator over
+# UDP (plant:=emulator, which also starts pe_board_emulator on board:=...).
 # For real time, also pass lockstep_params:=<a file without the lockstep overrides>, e.g.
 # the main params file again.
 #   with ROS 2:    ros2 launch pe_hybrid pe_arm.launch.yaml lockstep:=true
 #   without ROS 2: target/release/pe_launch launch_scripts/pe_arm.launch.yaml lockstep:=true
 # record:=true also records every suite topic (bag:=DIR, bag_storage:=mcap|sqlite3).
 launch:
+- arg:
+    name: plant
+    default: "sim"
+    description: "sim (the simulated arm), hardware (the I/O board at board:=), or emulator (starts pe_board_emulator)"
+- arg:
+    name: board
+    default: "127.0.0.1:7400"
+    description: "the I/O board's IP:PORT (plant:=hardware or emulator)"
+- arg:
+    name: emulator_args
+    default: ""
+    description: "extra pe_board_emulator flags (plant:=emulator), e.g. --loss 0.05"
 - arg:
     name: lockstep
     default: "false"
@@ -36,13 +50,23 @@ launch:
     - {name: storage, value: "$(var bag_storage)"}
 - node:
     pkg: pe_hybrid
+    exec: pe_board_emulator
+    name: board_emulator
+    namespace: /pe_arm
+    if: "$(equals $(var plant) emulator)"
+    args: "--bind $(var board) --hardware $(find-pkg-share pe_hybrid)/params/hardware.yaml --lockstep=$(var lockstep) $(var emulator_args)"
+- node:
+    pkg: pe_hybrid
     exec: plant_bridge
     name: plant_bridge
     namespace: /pe_arm
     param:
     - {from: "$(find-pkg-share pe_hybrid)/params/pe_arm.yaml"}
     - {from: "$(var lockstep_params)"}
+    - {from: "$(find-pkg-share pe_hybrid)/params/hardware.yaml"}
+    - {from: "$(find-pkg-share pe_hybrid)/params/plant_$(var plant).yaml"}
     - {name: lockstep, value: "$(var lockstep)"}
+    - {name: board.address, value: "$(var board)"}
 - node:
     pkg: pe_hybrid
     exec: pam_converter

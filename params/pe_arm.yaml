@@ -33,14 +33,24 @@
         r_motor: 1.0
 /pe_arm/plant_bridge:
   ros__parameters:
-    mode: sim
-    rate: 250.0             # [Hz]
+    mode: sim               # sim | hardware (the I/O board over UDP: params/plant_hardware.yaml)
+    autostart: true         # the simulated arm activates at start-up; a real one waits (lifecycle)
+    rate: 250.0             # [Hz] = 1 / model.dt
     lockstep: false
     lockstep_timeout: 0.2   # [s]
     command_timeout_periods: 3
     publish_clock: true
     safe_together: true
     joint_name: knee
+    safety:                 # enforced whatever the controllers send (README: Safety)
+      angle_min: -1.6       # [rad] beyond: PAM vented, motor may only push back
+      angle_max: 4.0        # [rad]
+      velocity_limit: 20.0  # [rad/s] over it: latched fault (a swing from hanging peaks at 14)
+      pressure_max: 0.6     # [MPa]
+      motor_torque_limit: 300.0   # [N m]
+      pressure_rate_limit: 0.0    # [MPa/s] (0: none; the regulator lags anyway)
+      motor_rate_limit: 40000.0   # [N m/s] (0: none)
+      sensor_timeout: 0.05  # [s] no valid sensor data: latched fault
     sim:
       substeps: 4
       motor_limit: 300.0

@@ -6,6 +6,9 @@
   ros__parameters:
     lockstep: true
     lockstep_timeout: 1.0
+    # Over the board emulator (its --lockstep), a host stall must not count as a dead link.
+    safety:
+      sensor_timeout: 1.0
 /pe_arm/pam_converter:
   ros__parameters:
     stale_periods: 250

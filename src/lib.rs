@@ -12,12 +12,15 @@
 
 pub mod control;
 pub mod cost;
+pub mod hardware;
 pub mod ilqg;
+pub mod lifecycle;
 pub mod lqr;
 pub mod model;
 pub mod plan;
 pub mod plant;
 pub mod preset;
+pub mod safety;
 pub mod task;
 
 pub use model::{Control, State};

@@ -1,9 +1,11 @@
 //! Rust mirror of the `pe_hybrid_msgs` ROS 2 interface package (`msg/`, `srv/` beside this
 //! crate are the source of truth), and of the standard messages the suite uses
 //! (`std_msgs/Header`, `sensor_msgs/JointState`, `rosgraph_msgs/Clock`,
-//! `diagnostic_msgs/DiagnosticArray`). Every struct matches its .msg field for field, in
+//! `diagnostic_msgs/DiagnosticArray`, `std_srvs/Trigger`, and `lifecycle_msgs` in
+//! [`lifecycle`]). Every struct matches its .msg field for field, in
 //! order, so serde's CDR encoding is the ROS 2 wire format.
 
+pub mod lifecycle;
 pub mod pe;
 pub mod standard;
 
@@ -12,7 +14,10 @@ pub use pe::{
     PressureCommand,
 };
 pub use ros2_client::builtin_interfaces::Time;
-pub use standard::{Clock, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue};
+pub use standard::{
+    trigger_service_type, Clock, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue,
+    TriggerRequest, TriggerResponse,
+};
 
 /// A ROS 2 interface type: its package and name, for `MessageTypeName::new(PACKAGE, NAME)`.
 pub trait RosType {

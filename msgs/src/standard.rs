@@ -74,3 +74,23 @@ pub struct DiagnosticArray {
     pub status: Vec<DiagnosticStatus>,
 }
 ros_type!(DiagnosticArray, "diagnostic_msgs", "DiagnosticArray");
+
+/// `std_srvs/srv/Trigger` request (empty: rosidl's one-byte placeholder member).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct TriggerRequest {
+    pub structure_needs_at_least_one_member: u8,
+}
+ros_type!(TriggerRequest, "std_srvs", "Trigger_Request");
+
+/// `std_srvs/srv/Trigger` response.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct TriggerResponse {
+    pub success: bool,
+    pub message: String,
+}
+ros_type!(TriggerResponse, "std_srvs", "Trigger_Response");
+
+/// The service type `std_srvs/srv/Trigger`.
+pub fn trigger_service_type() -> ros2_client::ServiceTypeName {
+    ros2_client::ServiceTypeName::new("std_srvs", "Trigger")
+}

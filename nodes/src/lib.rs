@@ -5,8 +5,10 @@
 
 pub mod bag;
 pub mod convert;
+pub mod emulator;
 pub mod launch;
 pub mod nodes;
+pub mod plant_link;
 pub mod report;
 pub mod ros;
 pub mod topics;

@@ -69,6 +69,18 @@ impl MotorController {
         })
     }
 
+    /// New settings (limit, LQR weights and capture angle), from the next period on; the
+    /// hold after a swing-up is kept. On an LQR error nothing changes.
+    pub fn set_settings(
+        &mut self,
+        model: &ModelParams,
+        settings: MotorSettings,
+    ) -> Result<(), LqrError> {
+        self.lqr = UprightLqr::new(model, &settings.lqr)?;
+        self.settings = settings;
+        Ok(())
+    }
+
     /// The settings.
     pub fn settings(&self) -> &MotorSettings {
         &self.settings

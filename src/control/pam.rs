@@ -82,6 +82,19 @@ impl PamController {
         }
     }
 
+    /// New PI gains, from the next period on; the integral is kept (clamped to the new
+    /// `integral_limit`).
+    pub fn set_gains(&mut self, gains: PamPiGains) {
+        self.gains = gains;
+        self.integral = self
+            .integral
+            .clamp(-gains.integral_limit, gains.integral_limit);
+    }
+
+    pub fn gains(&self) -> &PamPiGains {
+        &self.gains
+    }
+
     /// Forgets the integral (a new plan, or after a safe period).
     pub fn reset(&mut self) {
         self.integral = 0.0;

@@ -55,6 +55,71 @@ std_msgs/Header header
 DiagnosticStatus[] status
 ";
 
+const LIFECYCLE_STATE: &str = "\
+# A state of a managed node (lifecycle_msgs): primary states, then transition states.
+uint8 PRIMARY_STATE_UNKNOWN = 0
+uint8 PRIMARY_STATE_UNCONFIGURED = 1
+uint8 PRIMARY_STATE_INACTIVE = 2
+uint8 PRIMARY_STATE_ACTIVE = 3
+uint8 PRIMARY_STATE_FINALIZED = 4
+uint8 TRANSITION_STATE_CONFIGURING = 10
+uint8 TRANSITION_STATE_CLEANINGUP = 11
+uint8 TRANSITION_STATE_SHUTTINGDOWN = 12
+uint8 TRANSITION_STATE_ACTIVATING = 13
+uint8 TRANSITION_STATE_DEACTIVATING = 14
+uint8 TRANSITION_STATE_ERRORPROCESSING = 15
+uint8 id
+string label
+";
+const LIFECYCLE_TRANSITION: &str = "\
+# A transition of a managed node (lifecycle_msgs): public ones, result ones, callback codes.
+uint8 TRANSITION_CREATE = 0
+uint8 TRANSITION_CONFIGURE = 1
+uint8 TRANSITION_CLEANUP = 2
+uint8 TRANSITION_ACTIVATE = 3
+uint8 TRANSITION_DEACTIVATE = 4
+uint8 TRANSITION_UNCONFIGURED_SHUTDOWN  = 5
+uint8 TRANSITION_INACTIVE_SHUTDOWN = 6
+uint8 TRANSITION_ACTIVE_SHUTDOWN = 7
+uint8 TRANSITION_DESTROY = 8
+uint8 TRANSITION_ON_CONFIGURE_SUCCESS = 10
+uint8 TRANSITION_ON_CONFIGURE_FAILURE = 11
+uint8 TRANSITION_ON_CONFIGURE_ERROR = 12
+uint8 TRANSITION_ON_CLEANUP_SUCCESS = 20
+uint8 TRANSITION_ON_CLEANUP_FAILURE = 21
+uint8 TRANSITION_ON_CLEANUP_ERROR = 22
+uint8 TRANSITION_ON_ACTIVATE_SUCCESS = 30
+uint8 TRANSITION_ON_ACTIVATE_FAILURE = 31
+uint8 TRANSITION_ON_ACTIVATE_ERROR = 32
+uint8 TRANSITION_ON_DEACTIVATE_SUCCESS = 40
+uint8 TRANSITION_ON_DEACTIVATE_FAILURE = 41
+uint8 TRANSITION_ON_DEACTIVATE_ERROR = 42
+uint8 TRANSITION_ON_SHUTDOWN_SUCCESS = 50
+uint8 TRANSITION_ON_SHUTDOWN_FAILURE = 51
+uint8 TRANSITION_ON_SHUTDOWN_ERROR = 52
+uint8 TRANSITION_ON_ERROR_SUCCESS = 60
+uint8 TRANSITION_ON_ERROR_FAILURE = 61
+uint8 TRANSITION_ON_ERROR_ERROR = 62
+uint8 TRANSITION_CALLBACK_SUCCESS = 97
+uint8 TRANSITION_CALLBACK_FAILURE = 98
+uint8 TRANSITION_CALLBACK_ERROR = 99
+uint8 id
+string label
+";
+const TRANSITION_DESCRIPTION: &str = "\
+# A transition with its start and goal states.
+Transition transition
+State start_state
+State goal_state
+";
+const TRANSITION_EVENT: &str = "\
+# A managed node's transition, as published on its ~/transition_event.
+uint64 timestamp
+Transition transition
+State start_state
+State goal_state
+";
+
 /// Every definition known here.
 pub const ALL: &[MsgDef] = &[
     MsgDef {
@@ -84,6 +149,22 @@ pub const ALL: &[MsgDef] = &[
     MsgDef {
         name: "diagnostic_msgs/msg/DiagnosticArray",
         text: DIAGNOSTIC_ARRAY,
+    },
+    MsgDef {
+        name: "lifecycle_msgs/msg/State",
+        text: LIFECYCLE_STATE,
+    },
+    MsgDef {
+        name: "lifecycle_msgs/msg/Transition",
+        text: LIFECYCLE_TRANSITION,
+    },
+    MsgDef {
+        name: "lifecycle_msgs/msg/TransitionDescription",
+        text: TRANSITION_DESCRIPTION,
+    },
+    MsgDef {
+        name: "lifecycle_msgs/msg/TransitionEvent",
+        text: TRANSITION_EVENT,
     },
     MsgDef {
         name: "pe_hybrid_msgs/msg/HybridTrajectory",
@@ -247,5 +328,37 @@ mod tests {
         assert!(complete_definition("foo_msgs/msg/Bar")
             .unwrap_err()
             .contains("foo_msgs/msg/Bar"));
+    }
+
+    /// Reference values from the `rosbags` library's ROS 2 Jazzy type store
+    /// (`get_typestore(Stores.ROS2_JAZZY).hash_rihs01(name)`).
+    #[test]
+    fn lifecycle_types_hash_as_ros2_does() {
+        for (name, expected) in [
+            (
+                "lifecycle_msgs/msg/State",
+                "RIHS01_dd2d02b82f3ebc858e53c431b1e6e91f3ffc71436fc81d0715214ac6ee2107a0",
+            ),
+            (
+                "lifecycle_msgs/msg/Transition",
+                "RIHS01_c65d7b31ea134cba4f54fc867b817979be799f7452035cd35fac9b7421fb3424",
+            ),
+            (
+                "lifecycle_msgs/msg/TransitionDescription",
+                "RIHS01_c5f1cd4bb1ad2ba0e3329d4ac7015c52a674a72c1faf7974c37a33f4f6048b28",
+            ),
+            (
+                "lifecycle_msgs/msg/TransitionEvent",
+                "RIHS01_d5f8873a2f0146498f812d7885c7327ce27e463d36811d8792f35ee38c0d6c38",
+            ),
+        ] {
+            assert_eq!(
+                super::super::typehash::rihs01(name).unwrap(),
+                expected,
+                "{name}"
+            );
+        }
+        let f = fields(LIFECYCLE_TRANSITION);
+        assert_eq!(f.len(), 2, "constants are not fields: {f:?}");
     }
 }

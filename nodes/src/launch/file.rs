@@ -17,8 +17,9 @@
 //!     - {from: joint_states, to: /other/joint_states}
 //!     args: "extra arguments"     # optional
 //! ```
-//! Substitutions: `$(var NAME)` and `$(find-pkg-share pe_hybrid)` (the directory holding
-//! `params/` and `launch_scripts/`).
+//! Substitutions: `$(var NAME)`, `$(find-pkg-share pe_hybrid)` (the directory holding
+//! `params/` and `launch_scripts/`), and `$(equals A B)` / `$(not-equals A B)` (`true` or
+//! `false`, as ROS 2 Jazzy's launch has them); they nest.
 
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -125,20 +126,33 @@ fn substitute(text: &str, args: &BTreeMap<String, String>, share: &Path) -> Resu
     let mut rest = text;
     while let Some(i) = rest.find("$(") {
         out.push_str(&rest[..i]);
-        let end = rest[i..]
-            .find(')')
-            .ok_or_else(|| format!("unclosed substitution in `{text}`"))?
-            + i;
-        let inner = rest[i + 2..end].trim();
-        let mut words = inner.split_whitespace();
-        match (words.next(), words.next()) {
-            (Some("var"), Some(name)) => out.push_str(
-                args.get(name)
+        // The matching parenthesis: substitutions nest (`$(equals $(var a) b)`).
+        let mut depth = 0usize;
+        let mut end = None;
+        for (j, c) in rest[i..].char_indices() {
+            match c {
+                '(' => depth += 1,
+                ')' => {
+                    depth -= 1;
+                    if depth == 0 {
+                        end = Some(i + j);
+                        break;
+                    }
+                }
+                _ => {}
+            }
+        }
+        let end = end.ok_or_else(|| format!("unclosed substitution in `{text}`"))?;
+        let inner = substitute(rest[i + 2..end].trim(), args, share)?;
+        let words: Vec<&str> = inner.split_whitespace().collect();
+        match words.as_slice() {
+            ["var", name] => out.push_str(
+                args.get(*name)
                     .ok_or_else(|| format!("`$(var {name})`: no launch argument `{name}`"))?,
             ),
-            (Some("find-pkg-share"), Some("pe_hybrid")) => {
-                out.push_str(&share.display().to_string())
-            }
+            ["find-pkg-share", "pe_hybrid"] => out.push_str(&share.display().to_string()),
+            ["equals", a, b] => out.push_str(if a == b { "true" } else { "false" }),
+            ["not-equals", a, b] => out.push_str(if a != b { "true" } else { "false" }),
             _ => return Err(format!("unsupported substitution `$({inner})`")),
         }
         rest = &rest[end + 1..];
@@ -317,6 +331,22 @@ mod tests {
         assert_eq!(lf.nodes.len(), 5);
         o.insert("record".to_string(), "maybe".to_string());
         assert!(LaunchFile::load(&path, &o).unwrap_err().contains("maybe"));
+    }
+
+    #[test]
+    fn nested_equals_substitutions() {
+        let args: BTreeMap<String, String> = [("plant".to_string(), "emulator".to_string())].into();
+        let share = Path::new("/s");
+        let sub = |t: &str| substitute(t, &args, share);
+        assert_eq!(sub("$(equals $(var plant) emulator)").unwrap(), "true");
+        assert_eq!(sub("$(equals $(var plant) sim)").unwrap(), "false");
+        assert_eq!(sub("$(not-equals $(var plant) sim)").unwrap(), "true");
+        assert_eq!(
+            sub("$(find-pkg-share pe_hybrid)/params/plant_$(var plant).yaml").unwrap(),
+            "/s/params/plant_emulator.yaml"
+        );
+        assert!(sub("$(equals $(var plant) emulator").is_err());
+        assert!(sub("$(equals a)").unwrap_err().contains("unsupported"));
     }
 
     #[test]

@@ -25,16 +25,20 @@ pub struct ArmSample {
     pub pam_torque: Option<f64>,
 }
 
-/// What a command says about itself, for `/diagnostics`.
-pub struct Status {
-    pub level: u8,
-    pub message: String,
-    pub values: Vec<(&'static str, String)>,
-}
-
 /// A controller's law.
 pub trait ControlLaw {
     type Msg: Serialize + RosType + Send + std::fmt::Debug + 'static;
+    type Params: ControllerParams;
+    /// What a command says about itself: compared step to step, formatted for
+    /// `/diagnostics` only when it changes (and once a second).
+    type Status: Copy + PartialEq + std::fmt::Display;
+    /// The diagnostic level of a status.
+    fn level(status: &Self::Status) -> u8;
+    /// The values reported with a status (formatted only when reported).
+    fn values(msg: &Self::Msg) -> Vec<(&'static str, String)>;
+    /// New parameters (set at run time), from the next command on; the law's state (the PI
+    /// integral, the LQR's hold) is kept.
+    fn reconfigure(&mut self, params: &Self::Params) -> Result<(), String>;
     /// A new plan starts.
     fn new_plan(&mut self, plan: &PlannedTrajectory);
     /// The command answering `sample` (`plan` is the one being followed, if any).
@@ -43,7 +47,7 @@ pub trait ControlLaw {
         header: Header,
         sample: &ArmSample,
         plan: Option<&PlannedTrajectory>,
-    ) -> (Self::Msg, Status);
+    ) -> (Self::Msg, Self::Status);
     /// The safe command.
     fn safe(&mut self, header: Header) -> Self::Msg;
 }
@@ -68,15 +72,11 @@ pub trait ControllerParams: NodeParams {
 }
 
 /// Runs a controller node until SIGINT/SIGTERM.
-pub async fn run<P, L>(
-    mut rn: RosNode<P>,
+pub async fn run<L: ControlLaw>(
+    mut rn: RosNode<L::Params>,
     command_topic: &str,
-    make_law: impl Fn(&P) -> Result<L, String>,
-) -> Result<(), NodeError>
-where
-    P: ControllerParams,
-    L: ControlLaw,
-{
+    make_law: impl Fn(&L::Params) -> Result<L, String>,
+) -> Result<(), NodeError> {
     let cfg = |e: String| NodeError::Config(e);
     let mut law = make_law(&rn.params()).map_err(cfg)?;
     let traj_sub = rn
@@ -105,7 +105,9 @@ where
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
     let (mut published, mut failed) = (0u64, 0u64);
-    let params = rn.params();
+    let mut params = rn.params();
+    let mut watch = rn.param_watch();
+    let mut last_status: Option<(L::Status, Instant)> = None;
     let mut watchdog = tokio::time::interval(Duration::from_secs_f64(params.period()));
     watchdog.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
 
@@ -181,16 +183,27 @@ where
                     log.info(&format!("plan {} finished", plan.as_ref().map_or(0, |p| p.plan_id)));
                     plan = None;
                 }
+                if let Some(p) = watch.changed() {
+                    match law.reconfigure(&p) {
+                        Ok(()) => log.info("parameters changed: applied from this step"),
+                        Err(e) => log.warn(&format!("parameters changed but not applied: {e}")),
+                    }
+                    params = p;
+                }
                 let (cmd, status) = law.command(m.header.clone(), &sample, plan.as_ref());
+                let report = last_status
+                    .is_none_or(|(s, at)| s != status || at.elapsed() >= Duration::from_secs(1));
+                if report {
+                    let level = L::level(&status);
+                    diag.report(level, &status.to_string(), &L::values(&cmd), t);
+                    last_status = Some((status, Instant::now()));
+                }
                 match cmd_pub.publish(cmd) {
                     Ok(()) => published += 1,
                     Err(e) => {
                         failed += 1;
                         log.warn(&format!("could not publish the command: {e:?}"));
                     }
-                }
-                if diag.wants(status.level, &status.message) {
-                    diag.report(status.level, &status.message, &status.values.iter().map(|(k, v)| (*k, v.clone())).collect::<Vec<_>>(), t);
                 }
                 last_state = Some((Instant::now(), m.header, t));
             }

@@ -2,7 +2,7 @@
 //! plan; near the upright an LQR takes over (and holds the arm up once a swing-up ends);
 //! clamped to the motor limit; zero torque with no plan.
 
-use super::control_loop::{self, ArmSample, ControlLaw, ControllerParams, Status};
+use super::control_loop::{self, ArmSample, ControlLaw, ControllerParams};
 use super::NodeError;
 use crate::ros::params::NodeParams;
 use crate::ros::RosNode;
@@ -60,6 +60,10 @@ impl NodeParams for MotorStabilizerParams {
             .map(|_| ())
             .map_err(|e| format!("motor.lqr: {e}"))
     }
+
+    fn runtime_keys() -> &'static [&'static str] {
+        &["motor", "stale_periods"]
+    }
 }
 
 impl ControllerParams for MotorStabilizerParams {
@@ -68,6 +72,25 @@ impl ControllerParams for MotorStabilizerParams {
     }
     fn stale_periods(&self) -> u32 {
         self.stale_periods
+    }
+}
+
+/// The stabilizer's status of one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotorStatus {
+    pub mode: MotorMode,
+    pub plan_id: u64,
+    pub saturated: bool,
+}
+
+impl std::fmt::Display for MotorStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match (self.mode, self.saturated) {
+            (MotorMode::Safe, _) => write!(f, "idle: motor off"),
+            (MotorMode::Plan, false) => write!(f, "following plan {}", self.plan_id),
+            (MotorMode::Lqr, false) => write!(f, "LQR holding the upright"),
+            (_, true) => write!(f, "torque clamped to the motor limit"),
+        }
     }
 }
 
@@ -85,6 +108,30 @@ fn mode_code(m: MotorMode) -> u8 {
 
 impl ControlLaw for MotorLaw {
     type Msg = MotorCommand;
+    type Params = MotorStabilizerParams;
+    type Status = MotorStatus;
+
+    fn level(s: &MotorStatus) -> u8 {
+        if s.saturated {
+            DiagnosticStatus::WARN
+        } else {
+            DiagnosticStatus::OK
+        }
+    }
+
+    fn values(m: &MotorCommand) -> Vec<(&'static str, String)> {
+        vec![
+            ("torque", format!("{:.3}", m.torque)),
+            ("feedforward", format!("{:.3}", m.feedforward)),
+            ("feedback", format!("{:.3}", m.feedback)),
+        ]
+    }
+
+    fn reconfigure(&mut self, p: &MotorStabilizerParams) -> Result<(), String> {
+        self.controller
+            .set_settings(&p.model, p.motor)
+            .map_err(|e| e.to_string())
+    }
 
     fn new_plan(&mut self, _plan: &PlannedTrajectory) {}
 
@@ -93,7 +140,7 @@ impl ControlLaw for MotorLaw {
         header: Header,
         s: &ArmSample,
         plan: Option<&PlannedTrajectory>,
-    ) -> (MotorCommand, Status) {
+    ) -> (MotorCommand, MotorStatus) {
         let step = plan.and_then(|p| p.step_at(s.t).map(|st| (p.plan_id, st)));
         let plan_id = step.map_or(0, |(id, _)| id);
         // Without this step's load-cell reading, the PAM torque deviation counts as zero.
@@ -102,20 +149,6 @@ impl ControlLaw for MotorLaw {
             .unwrap_or_else(|| step.map_or(0.0, |(_, st)| st.state[2]));
         let x = State::new(s.theta, s.theta_dot, tau_p);
         let out = self.controller.next(&x, step.as_ref().map(|(_, st)| st));
-        let level = if out.saturated {
-            DiagnosticStatus::WARN
-        } else {
-            DiagnosticStatus::OK
-        };
-        let message = match (out.mode, out.saturated) {
-            (MotorMode::Safe, _) => "idle: motor off".to_string(),
-            (MotorMode::Plan, false) => format!("following plan {plan_id}"),
-            (MotorMode::Lqr, false) => "LQR holding the upright".to_string(),
-            (_, true) => format!(
-                "torque {:.2} N m clamped to the motor limit",
-                out.feedforward + out.feedback
-            ),
-        };
         let msg = MotorCommand {
             header,
             plan_id,
@@ -125,14 +158,12 @@ impl ControlLaw for MotorLaw {
             mode: mode_code(out.mode),
             saturated: out.saturated,
         };
-        (
-            msg,
-            Status {
-                level,
-                message,
-                values: vec![("torque", format!("{:.3}", out.torque))],
-            },
-        )
+        let status = MotorStatus {
+            mode: out.mode,
+            plan_id,
+            saturated: out.saturated,
+        };
+        (msg, status)
     }
 
     fn safe(&mut self, header: Header) -> MotorCommand {

@@ -2,12 +2,13 @@
 //! torque (MODEL.md eq. 6 at the measured angle, laxity and tendon spring included) plus a
 //! PI loop on the load cell's torque, clamped to the regulator range; vented with no plan.
 
-use super::control_loop::{self, ArmSample, ControlLaw, ControllerParams, Status};
+use super::control_loop::{self, ArmSample, ControlLaw, ControllerParams};
 use super::NodeError;
 use crate::ros::params::NodeParams;
 use crate::ros::RosNode;
 use crate::topics;
 use pe_hybrid::control::{PamController, PamPiGains, PlannedTrajectory};
+use pe_hybrid::model::pam::ClampFlags;
 use pe_hybrid::model::{HybridDynamics, ModelParams};
 use pe_hybrid_msgs::{DiagnosticStatus, Header, PressureCommand};
 use serde::{Deserialize, Serialize};
@@ -49,6 +50,10 @@ impl NodeParams for PamConverterParams {
         }
         self.model.validate().map_err(|e| format!("model.{e}"))
     }
+
+    fn runtime_keys() -> &'static [&'static str] {
+        &["pi", "stale_periods"]
+    }
 }
 
 impl ControllerParams for PamConverterParams {
@@ -60,6 +65,49 @@ impl ControllerParams for PamConverterParams {
     }
 }
 
+/// The converter's status of one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PamStatus {
+    Idle,
+    Following {
+        plan_id: u64,
+        saturated: bool,
+        map: ClampFlags,
+        load_cell_missing: bool,
+    },
+}
+
+impl std::fmt::Display for PamStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            PamStatus::Idle => write!(f, "idle: PAM vented"),
+            PamStatus::Following {
+                plan_id,
+                saturated,
+                map,
+                load_cell_missing,
+            } => {
+                if !saturated && !map.any() {
+                    write!(f, "following plan {plan_id}")?;
+                } else {
+                    write!(f, "plan {plan_id}: ")?;
+                    if saturated {
+                        write!(f, "pressure clamped to the regulator range")?;
+                    }
+                    if saturated && map.any() {
+                        write!(f, "; ")?;
+                    }
+                    write!(f, "{}", map.describe())?;
+                }
+                if load_cell_missing {
+                    write!(f, " (load cell missing: feed-forward only)")?;
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
 struct PamLaw {
     controller: PamController,
     dynamics: HybridDynamics,
@@ -68,6 +116,29 @@ struct PamLaw {
 
 impl ControlLaw for PamLaw {
     type Msg = PressureCommand;
+    type Params = PamConverterParams;
+    type Status = PamStatus;
+
+    fn level(s: &PamStatus) -> u8 {
+        match s {
+            PamStatus::Following { saturated, map, .. } if *saturated || map.any() => {
+                DiagnosticStatus::WARN
+            }
+            _ => DiagnosticStatus::OK,
+        }
+    }
+
+    fn values(m: &PressureCommand) -> Vec<(&'static str, String)> {
+        vec![
+            ("pressure", format!("{:.4}", m.pressure)),
+            ("desired_torque", format!("{:.3}", m.desired_torque)),
+        ]
+    }
+
+    fn reconfigure(&mut self, p: &PamConverterParams) -> Result<(), String> {
+        self.controller.set_gains(p.pi);
+        Ok(())
+    }
 
     fn new_plan(&mut self, _plan: &PlannedTrajectory) {
         self.controller.reset();
@@ -78,18 +149,10 @@ impl ControlLaw for PamLaw {
         header: Header,
         s: &ArmSample,
         plan: Option<&PlannedTrajectory>,
-    ) -> (PressureCommand, Status) {
+    ) -> (PressureCommand, PamStatus) {
         let step = plan.and_then(|p| p.step_at(s.t).map(|st| (p.plan_id, st)));
         let Some((plan_id, st)) = step else {
-            let msg = self.safe(header);
-            return (
-                msg,
-                Status {
-                    level: DiagnosticStatus::OK,
-                    message: "idle: PAM vented".into(),
-                    values: vec![],
-                },
-            );
+            return (self.safe(header), PamStatus::Idle);
         };
         let demand = PlannedTrajectory::pam_demand(&st, self.dynamics.beta());
         let planned = demand.torque;
@@ -98,34 +161,12 @@ impl ControlLaw for PamLaw {
         let out = self
             .controller
             .next(&demand, s.theta, measured, self.period);
-        let mut status = Status {
-            level: DiagnosticStatus::OK,
-            message: format!("following plan {plan_id}"),
-            values: vec![("pressure", format!("{:.4}", out.pressure))],
+        let status = PamStatus::Following {
+            plan_id,
+            saturated: out.saturated,
+            map: out.map_flags,
+            load_cell_missing: s.pam_torque.is_none(),
         };
-        if out.saturated || out.map_flags.any() {
-            status.level = DiagnosticStatus::WARN;
-            let flags = out.map_flags.describe();
-            status.message = format!(
-                "plan {plan_id}: {}{}{}",
-                if out.saturated {
-                    "pressure clamped to the regulator range"
-                } else {
-                    ""
-                },
-                if out.saturated && !flags.is_empty() {
-                    "; "
-                } else {
-                    ""
-                },
-                flags
-            );
-        }
-        if s.pam_torque.is_none() {
-            status
-                .values
-                .push(("load_cell", "missing for this step".into()));
-        }
         let msg = PressureCommand {
             header,
             plan_id,

@@ -22,6 +22,35 @@ pub trait NodeParams:
 {
     /// Checks every value; the message names the key and the allowed range.
     fn validate(&self) -> Result<(), String>;
+
+    /// The dotted-key prefixes that may change while the node runs (they take effect on the
+    /// next step). A run-time set of any other key is refused with a reason. Default: none.
+    fn runtime_keys() -> &'static [&'static str] {
+        &[]
+    }
+}
+
+/// Refuses a run-time change to a key outside `P::runtime_keys()`, naming the key.
+pub fn check_runtime_change<P: NodeParams>(old: &P, new: &P) -> Result<(), String> {
+    let flat = |p: &P| -> Flat {
+        let mut f = Flat::new();
+        flatten("", &serde_yaml::to_value(p).unwrap_or(Value::Null), &mut f);
+        f
+    };
+    let (a, b) = (flat(old), flat(new));
+    let mutable = |k: &str| {
+        P::runtime_keys()
+            .iter()
+            .any(|m| k == *m || k.starts_with(&format!("{m}.")))
+    };
+    for (k, v) in &b {
+        if a.get(k) != Some(v) && !mutable(k) {
+            return Err(format!(
+                "parameter `{k}` cannot change while the node runs (restart it with the new value)"
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The parameters of a tool node that has none.

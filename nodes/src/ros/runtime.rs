@@ -14,6 +14,7 @@ use ros2_client::{
     ServiceMapping, Subscription,
 };
 use serde::{de::DeserializeOwned, Serialize};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, RwLock};
 
 /// A node's logger: rosout and stderr, filtered by `--log-level`.
@@ -71,6 +72,8 @@ pub struct RosNode<P: NodeParams> {
     pub env: RosEnv,
     /// The current parameters (replaced when `ros2 param set` succeeds).
     pub params: Arc<RwLock<P>>,
+    /// Counts successful run-time sets (see [`ParamWatch`]).
+    generation: Arc<AtomicU64>,
     pub logger: Logger,
     _context: Context,
 }
@@ -122,6 +125,7 @@ impl<P: NodeParams> RosNode<P> {
             .unwrap_or(false);
 
         let shared = Arc::new(RwLock::new(initial));
+        let generation = Arc::new(AtomicU64::new(0));
         let flat = Arc::new(Mutex::new(flat));
         let mut options = NodeOptions::new()
             .enable_rosout(args.rosout_logs)
@@ -131,30 +135,42 @@ impl<P: NodeParams> RosNode<P> {
                 options = options.declare_parameter(k, pv);
             }
         }
-        let candidate =
-            |flat: &Mutex<Flat>, name: &str, value: &ParameterValue| -> Result<(Flat, P), String> {
-                let mut f = flat
-                    .lock()
-                    .map_err(|_| "parameter store poisoned".to_string())?
-                    .clone();
-                params::overlay(&mut f, name, params::from_parameter_value(value), "")
-                    .map_err(|e| e.to_string())?;
-                let p = params::build::<P>(&f).map_err(|e| e.to_string())?;
-                Ok((f, p))
-            };
-        let vflat = Arc::clone(&flat);
+        let candidate = |flat: &Mutex<Flat>,
+                         current: &RwLock<P>,
+                         name: &str,
+                         value: &ParameterValue|
+         -> Result<(Flat, P), String> {
+            let mut f = flat
+                .lock()
+                .map_err(|_| "parameter store poisoned".to_string())?
+                .clone();
+            params::overlay(&mut f, name, params::from_parameter_value(value), "")
+                .map_err(|e| e.to_string())?;
+            let p = params::build::<P>(&f).map_err(|e| e.to_string())?;
+            let old = current
+                .read()
+                .map_err(|_| "parameters poisoned".to_string())?;
+            params::check_runtime_change(&*old, &p)?;
+            Ok((f, p))
+        };
+        let (vflat, vparams) = (Arc::clone(&flat), Arc::clone(&shared));
         let options = options.parameter_validator(Box::new(move |name, value| {
-            candidate(&vflat, name, value).map(|_| ())
+            candidate(&vflat, &vparams, name, value).map(|_| ())
         }));
-        let (sflat, sparams) = (Arc::clone(&flat), Arc::clone(&shared));
+        let (sflat, sparams, sgen) = (
+            Arc::clone(&flat),
+            Arc::clone(&shared),
+            Arc::clone(&generation),
+        );
         let options = options.parameter_set_action(Box::new(move |name, value| {
-            let (f, p) = candidate(&sflat, name, value)?;
+            let (f, p) = candidate(&sflat, &sparams, name, value)?;
             *sflat
                 .lock()
                 .map_err(|_| "parameter store poisoned".to_string())? = f;
             *sparams
                 .write()
                 .map_err(|_| "parameters poisoned".to_string())? = p;
+            sgen.fetch_add(1, Ordering::Release);
             Ok(())
         }));
 
@@ -175,6 +191,7 @@ impl<P: NodeParams> RosNode<P> {
             names,
             env,
             params: shared,
+            generation,
             logger,
             _context: context,
         })
@@ -183,6 +200,15 @@ impl<P: NodeParams> RosNode<P> {
     /// A snapshot of the current parameters.
     pub fn params(&self) -> P {
         self.params.read().map(|p| p.clone()).unwrap_or_default()
+    }
+
+    /// A watch on the parameters for a loop: it clones them only when a set succeeded.
+    pub fn param_watch(&self) -> ParamWatch<P> {
+        ParamWatch {
+            params: Arc::clone(&self.params),
+            generation: Arc::clone(&self.generation),
+            seen: self.generation.load(Ordering::Acquire),
+        }
     }
 
     fn name(&self, name: &str) -> Result<Name, String> {
@@ -282,6 +308,26 @@ impl<P: NodeParams> RosNode<P> {
             p,
             &self.names.fully_qualified_node(),
         ))
+    }
+}
+
+/// The parameters as a control loop sees them: [`ParamWatch::changed`] is one atomic load per
+/// step, and a clone only after `ros2 param set`.
+pub struct ParamWatch<P> {
+    params: Arc<RwLock<P>>,
+    generation: Arc<AtomicU64>,
+    seen: u64,
+}
+
+impl<P: Clone> ParamWatch<P> {
+    /// The new parameters if a set succeeded since the last call.
+    pub fn changed(&mut self) -> Option<P> {
+        let g = self.generation.load(Ordering::Acquire);
+        if g == self.seen {
+            return None;
+        }
+        self.seen = g;
+        self.params.read().ok().map(|p| p.clone())
     }
 }
 

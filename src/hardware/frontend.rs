@@ -1,0 +1,197 @@
+//! The control PC's side of the board protocol, sans I/O: datagrams in, samples out; a
+//! decision in, a command datagram out. It keeps the sequence (duplicates, reordering,
+//! gaps, reboots), turns raw counts into SI through the calibration, estimates the velocity
+//! from the encoder, and makes the host-side time monotonic across board reboots.
+
+use super::calibration::Calibration;
+use super::protocol::{self, CommandPacket, DecodeError, SensorPacket, COMMAND_PACKET_LEN};
+use super::velocity::VelocityEstimator;
+use crate::model::{ModelParams, PamMap};
+use crate::plant::Measurement;
+use crate::safety::{Decision, SensorSnapshot};
+
+/// One accepted sensor packet, in SI.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoardSample {
+    pub measurement: Measurement,
+    pub snapshot: SensorSnapshot,
+    /// The board's sequence number of this packet.
+    pub sequence: u32,
+    pub supply_pressure: f64,
+    pub status: u16,
+}
+
+/// Why a datagram was not taken as a sample.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum Dropped {
+    #[error("malformed datagram: {0}")]
+    Malformed(#[from] DecodeError),
+    #[error("duplicate of sensor packet {0}")]
+    Duplicate(u32),
+    #[error("sensor packet {got} arrived after {newest}")]
+    OutOfOrder { got: u32, newest: u32 },
+}
+
+/// Counts of what arrived.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LinkCounters {
+    pub accepted: u64,
+    pub malformed: u64,
+    pub bad_crc: u64,
+    pub bad_version: u64,
+    pub duplicates: u64,
+    pub out_of_order: u64,
+    /// Sensor packets never seen (sequence gaps).
+    pub lost: u64,
+    pub reboots: u64,
+    pub commands_sent: u64,
+}
+
+/// The host's end of the link.
+#[derive(Debug, Clone)]
+pub struct BoardFrontEnd {
+    cal: Calibration,
+    pam: PamMap,
+    velocity: VelocityEstimator,
+    newest: Option<(u32, u64)>,
+    /// Added to board time [µs] so that host-side time never goes back.
+    offset_us: u64,
+    first_us: Option<u64>,
+    tx_sequence: u32,
+    applied: crate::plant::Command,
+    pub counters: LinkCounters,
+}
+
+impl BoardFrontEnd {
+    /// `cal` and `model` are assumed validated; an invalid cutoff falls back to the default.
+    pub fn new(cal: &Calibration, model: &ModelParams, velocity_cutoff_hz: f64) -> Self {
+        Self {
+            cal: *cal,
+            pam: PamMap::new(&model.pam),
+            velocity: VelocityEstimator::new(velocity_cutoff_hz).unwrap_or_else(|_| {
+                VelocityEstimator::new(super::velocity::DEFAULT_CUTOFF_HZ)
+                    .expect("the default cutoff is valid")
+            }),
+            newest: None,
+            offset_us: 0,
+            first_us: None,
+            tx_sequence: 0,
+            applied: crate::plant::Command::SAFE,
+            counters: LinkCounters::default(),
+        }
+    }
+
+    /// Takes one datagram.
+    pub fn accept(&mut self, bytes: &[u8]) -> Result<BoardSample, Dropped> {
+        let p = match SensorPacket::decode(bytes) {
+            Ok(p) => p,
+            Err(e) => {
+                self.counters.malformed += 1;
+                match e {
+                    DecodeError::BadCrc { .. } => self.counters.bad_crc += 1,
+                    DecodeError::BadVersion { .. } => self.counters.bad_version += 1,
+                    _ => {}
+                }
+                return Err(e.into());
+            }
+        };
+        let booted = p.status & protocol::status::BOOTED != 0;
+        let mut rebooted = false;
+        if let Some((seq, board_us)) = self.newest {
+            if p.sequence == seq && !booted {
+                self.counters.duplicates += 1;
+                return Err(Dropped::Duplicate(p.sequence));
+            }
+            let restarted = p.sequence < seq && (booted || p.board_time_us < board_us);
+            if restarted {
+                // Host time carries on from where the old board time stopped.
+                self.offset_us += board_us.saturating_sub(p.board_time_us) + 1;
+                self.velocity.reset();
+                self.counters.reboots += 1;
+                rebooted = true;
+            } else if p.sequence < seq || (booted && p.sequence == seq) {
+                self.counters.out_of_order += 1;
+                return Err(Dropped::OutOfOrder {
+                    got: p.sequence,
+                    newest: seq,
+                });
+            } else {
+                self.counters.lost += u64::from(p.sequence - seq - 1);
+            }
+        }
+        self.newest = Some((p.sequence, p.board_time_us));
+        self.counters.accepted += 1;
+        let host_us = p.board_time_us + self.offset_us;
+        let first = *self.first_us.get_or_insert(host_us);
+        let time = (host_us - first) as f64 * 1e-6;
+        let theta = self.cal.angle(p.encoder_count);
+        let theta_dot = self.velocity.update(host_us, theta);
+        let force = self.cal.force(p.load_cell_adc);
+        let measurement = Measurement {
+            time,
+            theta,
+            theta_dot,
+            pressure: self.cal.pressure(p.pressure_adc),
+            pressure_command: self.applied.pressure,
+            force,
+            pam_torque: self.cal.pam_torque(p.load_cell_adc),
+            motor_torque: self.applied.motor_torque,
+            contraction: self.pam.contraction(theta),
+        };
+        let inputs = p.inputs;
+        let snapshot = SensorSnapshot {
+            time,
+            theta,
+            theta_dot,
+            estop: inputs & protocol::inputs::ESTOP != 0,
+            limit_low: inputs & protocol::inputs::LIMIT_LOW != 0,
+            limit_high: inputs & protocol::inputs::LIMIT_HIGH != 0,
+            board_faults: p.faults,
+            rebooted: rebooted || (booted && self.counters.accepted > 1),
+        };
+        Ok(BoardSample {
+            measurement,
+            snapshot,
+            sequence: p.sequence,
+            supply_pressure: self.cal.supply_pressure(p.supply_pressure_adc),
+            status: p.status,
+        })
+    }
+
+    /// The command datagram answering the newest sensor packet.
+    pub fn command(&mut self, d: &Decision) -> [u8; COMMAND_PACKET_LEN] {
+        let (answers, board_us) = self.newest.unwrap_or((0, 0));
+        let regulator_dac = self.cal.regulator_dac(d.command.pressure).code;
+        let motor_dac = self.cal.motor_dac(d.command.motor_torque).code;
+        self.applied = crate::plant::Command {
+            pressure: if d.valve {
+                self.cal.pressure_from_dac(regulator_dac)
+            } else {
+                0.0
+            },
+            motor_torque: if d.driver {
+                self.cal.torque_from_dac(motor_dac)
+            } else {
+                0.0
+            },
+        };
+        let mut enable = 0;
+        if d.valve {
+            enable |= protocol::enable::VALVE;
+        }
+        if d.driver {
+            enable |= protocol::enable::DRIVER;
+        }
+        self.tx_sequence = self.tx_sequence.wrapping_add(1);
+        self.counters.commands_sent += 1;
+        CommandPacket {
+            sequence: self.tx_sequence,
+            board_time_us: board_us,
+            regulator_dac,
+            motor_dac,
+            enable,
+            answers,
+        }
+        .encode()
+    }
+}
