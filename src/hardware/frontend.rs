@@ -15,8 +15,9 @@ use crate::safety::{Decision, SensorSnapshot};
 pub struct BoardSample {
     pub measurement: Measurement,
     pub snapshot: SensorSnapshot,
-    /// The board's sequence number of this packet.
+    /// The board's sequence number of this packet, and its board time [µs].
     pub sequence: u32,
+    pub board_time_us: u64,
     pub supply_pressure: f64,
     pub status: u16,
 }
@@ -153,14 +154,26 @@ impl BoardFrontEnd {
             measurement,
             snapshot,
             sequence: p.sequence,
+            board_time_us: p.board_time_us,
             supply_pressure: self.cal.supply_pressure(p.supply_pressure_adc),
             status: p.status,
         })
     }
 
-    /// The command datagram answering the newest sensor packet.
+    /// The command datagram answering the newest sensor packet (a keep-alive).
     pub fn command(&mut self, d: &Decision) -> [u8; COMMAND_PACKET_LEN] {
         let (answers, board_us) = self.newest.unwrap_or((0, 0));
+        self.command_for(d, answers, board_us)
+    }
+
+    /// The command datagram answering the sensor packet `answers` (sent at `board_us`): the
+    /// one the decision was made for, even if a newer packet has arrived since.
+    pub fn command_for(
+        &mut self,
+        d: &Decision,
+        answers: u32,
+        board_us: u64,
+    ) -> [u8; COMMAND_PACKET_LEN] {
         let regulator_dac = self.cal.regulator_dac(d.command.pressure).code;
         let motor_dac = self.cal.motor_dac(d.command.motor_torque).code;
         self.applied = crate::plant::Command {

@@ -150,16 +150,21 @@ impl Guard {
     /// Starts applying commands. Refused while a fault is latched, while the latest sample
     /// shows the e-stop or board faults, or with no sensor sample within `sensor_timeout`.
     pub fn activate(&mut self, now: f64) -> Result<(), String> {
-        if let Some(f) = self.fault {
-            return Err(format!("a fault is latched ({f}): call clear_fault first"));
-        }
-        self.cause_present(now)?;
+        self.can_activate(now)?;
         self.active = true;
         // Old offers are not applied: only commands answering samples from now on.
         self.pressure = None;
         self.motor = None;
         self.last_alive = Some(now);
         Ok(())
+    }
+
+    /// Whether [`Guard::activate`] would succeed now, and why not.
+    pub fn can_activate(&self, now: f64) -> Result<(), String> {
+        if let Some(f) = self.fault {
+            return Err(format!("a fault is latched ({f}): call clear_fault first"));
+        }
+        self.cause_present(now)
     }
 
     /// Stops applying commands: outputs safe.

@@ -119,8 +119,8 @@ fn transition(word: &str) -> Result<Transition, NodeError> {
 }
 
 async fn run(cli: Cli, args: RosArgs) -> Result<serde_json::Value, NodeError> {
-    let mut rn = RosNode::<NoParams>::start_with("pe_lifecycle", "/", &args)
-        .map_err(NodeError::Config)?;
+    let mut rn =
+        RosNode::<NoParams>::start_with("pe_lifecycle", "/", &args).map_err(NodeError::Config)?;
     let cfg = NodeError::Config;
     let node = cli.node.trim_end_matches('/').to_string();
     let get = rn
@@ -161,9 +161,12 @@ async fn run(cli: Cli, args: RosArgs) -> Result<serde_json::Value, NodeError> {
     Ok(match cli.what {
         What::Get => serde_json::json!({"success": true, "state": state(&before)}),
         What::List => {
-            let r =
-                call_idempotent(&list, msg::GetAvailableTransitionsRequest::default(), deadline)
-                    .await?;
+            let r = call_idempotent(
+                &list,
+                msg::GetAvailableTransitionsRequest::default(),
+                deadline,
+            )
+            .await?;
             let ts: Vec<_> = r
                 .available_transitions
                 .iter()
@@ -179,12 +182,7 @@ async fn run(cli: Cli, args: RosArgs) -> Result<serde_json::Value, NodeError> {
             tokio::time::timeout_at(deadline, change.wait_for_service(&rn.node))
                 .await
                 .map_err(|_| NodeError::Runtime(format!("no {node}/change_state")))?;
-            let r = call_once(
-                &change,
-                msg::ChangeStateRequest { transition: t },
-                deadline,
-            )
-            .await?;
+            let r = call_once(&change, msg::ChangeStateRequest { transition: t }, deadline).await?;
             let after = call_idempotent(&get, msg::GetStateRequest::default(), deadline)
                 .await?
                 .current_state;
@@ -237,10 +235,9 @@ fn main() -> std::process::ExitCode {
         } else {
             let label = out["state"]["label"].as_str().unwrap_or("?");
             match (&out["transition"], &out["message"], &out["transitions"]) {
-                (serde_json::Value::String(t), _, _) => println!(
-                    "{t}: {} (now {label})",
-                    if ok { "done" } else { "refused" }
-                ),
+                (serde_json::Value::String(t), _, _) => {
+                    println!("{t}: {} (now {label})", if ok { "done" } else { "refused" })
+                }
                 (_, serde_json::Value::String(m), _) => println!("clear_fault: {m}"),
                 (_, _, serde_json::Value::Array(ts)) => {
                     println!("{label}; available:");

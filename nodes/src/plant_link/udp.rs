@@ -17,6 +17,8 @@ pub struct UdpDriver {
     board: SocketAddr,
     front: BoardFrontEnd,
     latest: Option<BoardSample>,
+    /// The sample handed out last: what `apply` answers.
+    current: Option<(u32, u64)>,
     buf: Box<[u8; 2048]>,
 }
 
@@ -57,14 +59,18 @@ impl UdpDriver {
             board,
             front: BoardFrontEnd::new(cal, model, velocity_cutoff_hz),
             latest: None,
+            current: None,
             buf: Box::new([0; 2048]),
         };
         d.keepalive();
         Ok(d)
     }
 
-    fn send(&mut self, d: &Decision) -> Result<(), PlantError> {
-        let bytes = self.front.command(d);
+    fn send(&mut self, d: &Decision, answering: Option<(u32, u64)>) -> Result<(), PlantError> {
+        let bytes = match answering {
+            Some((seq, us)) => self.front.command_for(d, seq, us),
+            None => self.front.command(d),
+        };
         match self.socket.try_send(&bytes) {
             Ok(_) => Ok(()),
             // A full socket buffer: this command is lost like a dropped packet; the board's
@@ -96,6 +102,7 @@ impl PlantDriver for UdpDriver {
             .latest
             .take()
             .ok_or_else(|| PlantError::Link("no sensor packet".into()))?;
+        self.current = Some((s.sequence, s.board_time_us));
         Ok(Sample {
             measurement: s.measurement,
             snapshot: s.snapshot,
@@ -103,7 +110,7 @@ impl PlantDriver for UdpDriver {
     }
 
     fn apply(&mut self, decision: &Decision) -> Result<(), PlantError> {
-        self.send(decision)
+        self.send(decision, self.current)
     }
 
     fn has_link(&self) -> bool {
@@ -111,7 +118,7 @@ impl PlantDriver for UdpDriver {
     }
 
     fn keepalive(&mut self) {
-        let _ = self.send(&HELLO);
+        let _ = self.send(&HELLO, None);
     }
 
     fn link_counters(&self) -> Option<LinkCounters> {

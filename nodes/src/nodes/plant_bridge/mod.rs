@@ -148,6 +148,8 @@ pub async fn run_with<D: PlantDriver>(
     let mut pending: Option<Pending> = None;
     let mut lockstep_deadline = tokio::time::Instant::now();
     let mut lockstep_timeouts: u64 = 0;
+    // Decisions made when the next sample came before both commands (real time).
+    let mut late_decisions: u64 = 0;
     let mut published: (u64, u64) = (0, 0);
     let mut publish_failures: u64 = 0;
     let mut link_errors: u64 = 0;
@@ -197,6 +199,9 @@ pub async fn run_with<D: PlantDriver>(
             r = driver.wait(), if can_advance => {
                 // Real time: the next sample is due before both commands came; decide with
                 // what is there (stale commands make their actuator safe).
+                if pending.is_some() {
+                    late_decisions += 1;
+                }
                 decide!();
                 let sample = r.and_then(|()| driver.sample());
                 let s = match sample {
@@ -250,20 +255,7 @@ pub async fn run_with<D: PlantDriver>(
                     let _ = clock_pub.publish(Clock { clock: to_time(m.time) });
                 }
                 if autostart {
-                    autostart = false;
-                    for (t, goal) in [(Transition::Configure, PrimaryState::Inactive), (Transition::Activate, PrimaryState::Active)] {
-                        match lifecycle.local_transition(t, |t| on_transition(&mut guard, t, now())) {
-                            Ok(s) if s == goal => {}
-                            Ok(s) => {
-                                log.warn(&format!("autostart: {t:?} left the bridge {s:?}"));
-                                break;
-                            }
-                            Err(e) => {
-                                log.warn(&format!("autostart: {e}"));
-                                break;
-                            }
-                        }
-                    }
+                    autostart = autostart_step(&mut lifecycle, &mut guard, now(), started.elapsed() > AUTOSTART_PATIENCE, &log);
                 }
                 pending = Some(Pending { sample: s, published: step_start, answered: false });
                 lockstep_deadline = tokio::time::Instant::now() + Duration::from_secs_f64(params.lockstep_timeout);
@@ -337,6 +329,7 @@ pub async fn run_with<D: PlantDriver>(
     stats["pam_states_published"] = published.1.into();
     stats["publish_failures"] = publish_failures.into();
     stats["lockstep_timeouts"] = lockstep_timeouts.into();
+    stats["late_decisions"] = late_decisions.into();
     stats["commands_refused"] = guard.counters.refused.into();
     stats["faults_latched"] = guard.counters.faults_latched.into();
     if let Some(c) = driver.link_counters() {
@@ -350,6 +343,43 @@ pub async fn run_with<D: PlantDriver>(
     }
     log.info("shutting down");
     Ok(())
+}
+
+/// How long autostart waits for the plant to be ready (a board clears its boot latch with
+/// the first commands it gets) before it tries anyway and reports why activation failed.
+const AUTOSTART_PATIENCE: Duration = Duration::from_secs(5);
+
+/// One sample's worth of autostart: configure, then activate once the guard would accept it
+/// (or, after the patience ran out, once more to say why not). Returns whether to go on.
+fn autostart_step(
+    lifecycle: &mut LifecycleServer,
+    guard: &mut Guard,
+    now: f64,
+    impatient: bool,
+    log: &crate::ros::Logger,
+) -> bool {
+    if lifecycle.machine().primary() == Some(PrimaryState::Unconfigured) {
+        if let Err(e) =
+            lifecycle.local_transition(Transition::Configure, |t| on_transition(guard, t, now))
+        {
+            log.warn(&format!("autostart: {e}"));
+            return false;
+        }
+    }
+    if lifecycle.machine().primary() != Some(PrimaryState::Inactive) {
+        return false;
+    }
+    if guard.can_activate(now).is_err() && !impatient {
+        return true;
+    }
+    match lifecycle.local_transition(Transition::Activate, |t| on_transition(guard, t, now)) {
+        Ok(PrimaryState::Active) => {}
+        Ok(s) => log.warn(&format!(
+            "autostart gave up: the bridge stays {s:?}; activate it through ~/change_state once the cause is gone"
+        )),
+        Err(e) => log.warn(&format!("autostart: {e}")),
+    }
+    false
 }
 
 /// The bridge's lifecycle callbacks: activate arms the guard (refused while a fault is
