@@ -4,6 +4,8 @@
 # executes it and prints the closed-loop tracking result; then the same for the swing-up.
 # The run is recorded into a rosbag2 bag (MCAP) and plotted from it; both paths are printed.
 #   launch_scripts/run_demo.sh            (LOCKSTEP=false for real time, RECORD=false for no bag)
+#   PLANT=emulator launch_scripts/run_demo.sh   the same over UDP: the hardware bridge and
+#                                               pe_board_emulator with the simulated arm inside
 # DDS stays on loopback: inside a private network namespace when one can be made, and with
 # ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST in any case.
 set -euo pipefail
@@ -19,8 +21,10 @@ B=target/release
 mkdir -p out/demo
 RECORD=${RECORD:-true}
 BAG=$PWD/out/demo/rosbag2_$(date +%Y_%m_%d-%H_%M_%S)
-echo "== bringing the suite up (log: out/demo/launch.log)"
-$B/pe_launch launch_scripts/pe_arm.launch.yaml lockstep:="${LOCKSTEP:-true}" record:="$RECORD" bag:="$BAG" > out/demo/launch.log 2>&1 &
+PLANT=${PLANT:-sim}
+case "$PLANT" in sim|emulator) ;; *) echo "error: PLANT=$PLANT: use sim or emulator (a real arm: the launch file with plant:=hardware)" >&2; exit 2;; esac
+echo "== bringing the suite up on plant:=$PLANT (log: out/demo/launch.log)"
+$B/pe_launch launch_scripts/pe_arm.launch.yaml plant:="$PLANT" lockstep:="${LOCKSTEP:-true}" record:="$RECORD" bag:="$BAG" > out/demo/launch.log 2>&1 &
 launcher=$!
 trap 'kill -INT $launcher 2>/dev/null; wait $launcher 2>/dev/null || true' EXIT
 sleep 2  # the recorder subscribes before the run starts

@@ -200,12 +200,31 @@ impl Dac {
 }
 
 impl Calibration {
-    /// Parses `params/hardware.yaml`'s layout and validates it.
+    /// Parses a calibration and validates it: either the plain layout (`encoder:`, ... at
+    /// the top) or a ROS 2 parameter file whose node entry has it under `hardware:`, as
+    /// `params/hardware.yaml` does.
     pub fn from_yaml(text: &str) -> Result<Self, ParamError> {
-        let c: Self = serde_yaml::from_str(text).map_err(|e| ParamError::Parse {
+        let parse = |v: serde_yaml::Value| -> Result<Self, ParamError> {
+            serde_yaml::from_value(v).map_err(|e| ParamError::Parse {
+                what: "hardware calibration".into(),
+                message: e.to_string(),
+            })
+        };
+        let doc: serde_yaml::Value = serde_yaml::from_str(text).map_err(|e| ParamError::Parse {
             what: "hardware calibration".into(),
             message: e.to_string(),
         })?;
+        let nested = doc.as_mapping().and_then(|m| {
+            m.values().find_map(|node| {
+                node.get("ros__parameters")
+                    .and_then(|p| p.get("hardware"))
+                    .cloned()
+            })
+        });
+        let c = match nested {
+            Some(block) => parse(block)?,
+            None => parse(doc)?,
+        };
         c.validate()?;
         Ok(c)
     }

@@ -45,6 +45,8 @@ pub struct LinkCounters {
     /// Sensor packets never seen (sequence gaps).
     pub lost: u64,
     pub reboots: u64,
+    /// Datagrams from an address that is not the board's (never decoded).
+    pub foreign: u64,
     pub commands_sent: u64,
 }
 
@@ -82,7 +84,12 @@ impl BoardFrontEnd {
         }
     }
 
-    /// Takes one datagram.
+    /// Counts a datagram from another address than the board's.
+    pub fn foreign(&mut self) {
+        self.counters.foreign += 1;
+    }
+
+    /// Takes one datagram from the board.
     pub fn accept(&mut self, bytes: &[u8]) -> Result<BoardSample, Dropped> {
         let p = match SensorPacket::decode(bytes) {
             Ok(p) => p,
@@ -103,10 +110,12 @@ impl BoardFrontEnd {
                 self.counters.duplicates += 1;
                 return Err(Dropped::Duplicate(p.sequence));
             }
-            let restarted = p.sequence < seq && (booted || p.board_time_us < board_us);
+            // A reboot is announced (BOOTED); an older sequence without it is a reordered or
+            // late packet.
+            let restarted = booted && p.sequence < seq;
             if restarted {
                 // Host time carries on from where the old board time stopped.
-                self.offset_us += board_us.saturating_sub(p.board_time_us) + 1;
+                self.offset_us += board_us.saturating_sub(p.board_time_us) + 4000;
                 self.velocity.reset();
                 self.counters.reboots += 1;
                 rebooted = true;
@@ -206,5 +215,104 @@ impl BoardFrontEnd {
             answers,
         }
         .encode()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hardware::protocol::status;
+
+    fn packet(seq: u32, us: u64, status: u16) -> [u8; super::super::SENSOR_PACKET_LEN] {
+        SensorPacket {
+            sequence: seq,
+            board_time_us: us,
+            encoder_count: 1000,
+            load_cell_adc: 3000,
+            pressure_adc: 9000,
+            supply_pressure_adc: 40000,
+            inputs: 0,
+            status,
+            faults: 0,
+        }
+        .encode()
+    }
+
+    fn front() -> BoardFrontEnd {
+        BoardFrontEnd::new(&Calibration::default(), &ModelParams::default(), 40.0)
+    }
+
+    #[test]
+    fn duplicates_reordering_gaps_and_a_reboot() {
+        let mut f = front();
+        assert_eq!(
+            f.accept(&packet(0, 0, status::BOOTED))
+                .unwrap()
+                .snapshot
+                .time,
+            0.0
+        );
+        assert!(!f.accept(&packet(1, 4000, 0)).unwrap().snapshot.rebooted);
+        assert_eq!(f.accept(&packet(1, 4000, 0)), Err(Dropped::Duplicate(1)));
+        // 3 arrives before 2: 2 is late, not a reboot.
+        f.accept(&packet(3, 12000, 0)).unwrap();
+        assert_eq!(
+            f.accept(&packet(2, 8000, 0)),
+            Err(Dropped::OutOfOrder { got: 2, newest: 3 })
+        );
+        assert_eq!(f.counters.lost, 1);
+        // A reboot: the sequence and board time restart, BOOTED; host time goes on.
+        let s = f.accept(&packet(0, 0, status::BOOTED)).unwrap();
+        assert!(s.snapshot.rebooted);
+        assert!(
+            (s.snapshot.time - 0.016).abs() < 1e-9,
+            "{}",
+            s.snapshot.time
+        );
+        let s = f.accept(&packet(1, 4000, 0)).unwrap();
+        assert!((s.snapshot.time - 0.020).abs() < 1e-9 && !s.snapshot.rebooted);
+        assert_eq!(
+            (
+                f.counters.reboots,
+                f.counters.duplicates,
+                f.counters.out_of_order
+            ),
+            (1, 1, 1)
+        );
+        let mut bad = packet(2, 8000, 0);
+        bad[10] ^= 0xff;
+        assert!(matches!(
+            f.accept(&bad),
+            Err(Dropped::Malformed(DecodeError::BadCrc { .. }))
+        ));
+        assert_eq!((f.counters.malformed, f.counters.bad_crc), (1, 1));
+    }
+
+    #[test]
+    fn a_command_answers_the_sample_it_was_decided_for() {
+        use crate::safety::{GuardStatus, Limited, Mode};
+        let mut f = front();
+        f.accept(&packet(0, 0, 0)).unwrap();
+        f.accept(&packet(1, 4000, 0)).unwrap();
+        let d = Decision {
+            command: crate::plant::Command {
+                pressure: 0.3,
+                motor_torque: -20.0,
+            },
+            valve: true,
+            driver: true,
+            status: GuardStatus {
+                mode: Mode::Running,
+                limited: Limited(0),
+                refused_pressure: false,
+                refused_motor: false,
+            },
+        };
+        let c = CommandPacket::decode(&f.command_for(&d, 0, 0)).unwrap();
+        assert_eq!((c.answers, c.enable), (0, 3));
+        let cal = Calibration::default();
+        assert!((cal.pressure_from_dac(c.regulator_dac) - 0.3).abs() < 1e-4);
+        assert!((cal.torque_from_dac(c.motor_dac) + 20.0).abs() < 0.01);
+        assert_eq!(CommandPacket::decode(&f.command(&d)).unwrap().answers, 1);
     }
 }

@@ -94,7 +94,8 @@ mod tests {
     #[test]
     fn defaults_are_valid_and_bad_values_are_named() {
         SafetyConfig::default().validate().unwrap();
-        let cases: [(&str, fn(&mut SafetyConfig)); 5] = [
+        type Spoil = fn(&mut SafetyConfig);
+        let cases: [(&str, Spoil); 5] = [
             ("safety.angle_min", |c| c.angle_min = f64::NAN),
             ("safety.angle_min, safety.angle_max", |c| c.angle_min = 5.0),
             ("safety.velocity_limit", |c| c.velocity_limit = 0.0),

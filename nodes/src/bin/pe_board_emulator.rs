@@ -246,8 +246,8 @@ struct Cli {
 
     /// Advance the simulation only when the command answering the last sensor packet has
     /// arrived (or the timeout passed, which counts as a missed command): deterministic
-    /// runs on a loaded machine.
-    #[arg(long)]
+    /// runs on a loaded machine. `--lockstep=false` (as a launch file passes it) is off.
+    #[arg(long, num_args = 0..=1, default_value = "false", default_missing_value = "true", action = clap::ArgAction::Set)]
     lockstep: bool,
     /// How long a lockstep period waits for its answer [ms].
     #[arg(
@@ -612,7 +612,10 @@ fn run_cli(cli: Cli) -> Result<(), Failure> {
 }
 
 fn main() -> ExitCode {
-    let cli = match Cli::try_parse() {
+    // Started by a launch file as a node, it gets `--ros-args ...` after its own flags: the
+    // emulator is no ROS node, so those are ignored.
+    let argv: Vec<String> = std::env::args().take_while(|a| a != "--ros-args").collect();
+    let cli = match Cli::try_parse_from(argv) {
         Ok(cli) => cli,
         Err(e) => {
             use clap::error::ErrorKind;

@@ -36,7 +36,8 @@ const HELLO: Decision = Decision {
 };
 
 impl UdpDriver {
-    /// Binds `bind`, talks to `board` only, and announces itself with outputs off.
+    /// Binds `bind`, takes datagrams from `board` only (others are counted as foreign and
+    /// dropped), and announces itself with outputs off.
     pub async fn connect(
         bind: &str,
         board: &str,
@@ -50,10 +51,6 @@ impl UdpDriver {
         let socket = UdpSocket::bind(bind)
             .await
             .map_err(|e| format!("parameter `board.bind` = {bind}: cannot bind: {e}"))?;
-        socket
-            .connect(board)
-            .await
-            .map_err(|e| format!("parameter `board.address` = {board}: {e}"))?;
         let mut d = Self {
             socket,
             board,
@@ -71,7 +68,7 @@ impl UdpDriver {
             Some((seq, us)) => self.front.command_for(d, seq, us),
             None => self.front.command(d),
         };
-        match self.socket.try_send(&bytes) {
+        match self.socket.try_send_to(&bytes, self.board) {
             Ok(_) => Ok(()),
             // A full socket buffer: this command is lost like a dropped packet; the board's
             // watchdog covers it.
@@ -84,11 +81,15 @@ impl UdpDriver {
 impl PlantDriver for UdpDriver {
     async fn wait(&mut self) -> Result<(), PlantError> {
         loop {
-            let n = self
+            let (n, from) = self
                 .socket
-                .recv(&mut self.buf[..])
+                .recv_from(&mut self.buf[..])
                 .await
                 .map_err(|e| PlantError::Link(format!("receive from {}: {e}", self.board)))?;
+            if from != self.board {
+                self.front.foreign();
+                continue;
+            }
             // Malformed, duplicate and out-of-order datagrams are counted and skipped.
             if let Ok(s) = self.front.accept(&self.buf[..n]) {
                 self.latest = Some(s);

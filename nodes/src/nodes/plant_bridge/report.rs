@@ -83,6 +83,7 @@ impl Reporter {
                 ("link_duplicates", c.duplicates.to_string()),
                 ("link_out_of_order", c.out_of_order.to_string()),
                 ("link_reboots", c.reboots.to_string()),
+                ("link_foreign", c.foreign.to_string()),
             ]);
         }
         self.diag
@@ -140,6 +141,7 @@ pub fn link_json(c: &LinkCounters) -> serde_json::Value {
         "duplicates": c.duplicates,
         "out_of_order": c.out_of_order,
         "reboots": c.reboots,
+        "foreign": c.foreign,
         "commands_sent": c.commands_sent,
     })
 }
