@@ -30,8 +30,11 @@ status=0
 if ! isolated cargo test --workspace -q -- --include-ignored 2>&1 | tee "$log"; then status=1; fi
 if [ -x tests/interop/run_interop.sh ]; then
   echo "== interoperability with Cyclone DDS (Python peer)"
-  cargo build --release -q -p pe_hybrid_nodes
+  cargo build --release -q -p pe_hybrid_nodes --bins --example managed_node
   if ! isolated tests/interop/run_interop.sh target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
+  echo "== lifecycle (managed node) interoperability with Cyclone DDS: an example node, then the plant bridge"
+  if ! isolated tests/interop/run_lifecycle_interop.sh target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
+  if ! isolated env PE_LIFECYCLE_NODE=bridge PE_LIFECYCLE_START=active tests/interop/run_lifecycle_interop.sh target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
   echo "== rosbag2 interoperability with rosbags (Python peer)"
   if ! isolated tests/interop/run_bag_interop.sh target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
   # The 10-minute figure is measured by hand (tests/soak_record.sh 10, see README); CI runs
@@ -45,7 +48,7 @@ if [ -x tests/interop/run_interop.sh ]; then
   rm -f "$log.soak"
 fi
 # One closing line over every test binary.
-awk '/^test result:|^interop:|^bag interop:|^soak:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+awk '/^test result:|^interop:|^lifecycle interop:|^bag interop:|^soak:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      END { printf "tests: %d passed, %d failed\n", p, f }' "$log"
 rm -f "$log"
 exit "$status"

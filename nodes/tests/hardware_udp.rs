@@ -9,7 +9,7 @@
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 fn params(file: &str) -> String {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -211,16 +211,13 @@ impl Rig {
         )
     }
 
-    /// Waits until the bridge reports `label`.
+    /// Waits until the bridge reports `label` (one client polling, as `pe_lifecycle wait`).
     fn wait_state(&self, label: &str, within: Duration) -> Value {
-        let end = Instant::now() + within;
-        loop {
-            let r = self.lifecycle(&["get"]);
-            if r["state"]["label"] == label || Instant::now() > end {
-                return r;
-            }
-            std::thread::sleep(Duration::from_millis(200));
-        }
+        json_line(
+            ros(env!("CARGO_BIN_EXE_pe_lifecycle"), self.setup.domain)
+                .args(["wait", label, "--json", "--timeout"])
+                .arg(within.as_secs_f64().to_string()),
+        )
     }
 
     /// clear_fault then activate, as a user recovers; asserts the bridge ends active.
@@ -270,10 +267,11 @@ fn f(v: &Value, k: &str) -> f64 {
 
 /// The safety invariants of an emulator log, whatever the faults: every applied value inside
 /// the limits; no command accepted that answers a sensor packet more than `max_age` packets
-/// old; and the outputs driven only by a command answering one of the last four sensor
-/// packets: a command answering packet k takes effect in period k + 1 at the earliest, so
-/// with the commands of three periods lost the board's watchdog has made the outputs safe
-/// by period k + 5. Returns the number of periods the outputs were driven.
+/// old; and the outputs driven only within three periods of the last command accepted: a
+/// command answering packet a that the board took when its newest packet was a + age is in
+/// force from period a + age + 1; with the commands of the next three periods lost, the
+/// board's watchdog has made the outputs safe from period a + age + 5 on. Returns the number
+/// of periods the outputs were driven.
 fn check_log(rows: &[Value], pressure_max: f64, torque_max: f64, max_age: i64) -> usize {
     assert!(rows.len() > 100, "only {} log rows", rows.len());
     let mut driven = 0;
@@ -305,9 +303,10 @@ fn check_log(rows: &[Value], pressure_max: f64, torque_max: f64, max_age: i64) -
             "row {k}: drove the outputs with a command {age} packets old: {r}"
         );
         let answers = r["answers"].as_i64().unwrap_or(i64::MIN);
+        let since = now - answers - age;
         assert!(
-            (0..=4).contains(&(now - answers)),
-            "row {k}: outputs driven by the command answering packet {answers} at packet {now}: {r}"
+            (0..=4).contains(&since),
+            "row {k}: outputs driven by the command answering packet {answers} (taken at age {age}) at packet {now}: {r}"
         );
     }
     driven
@@ -363,7 +362,8 @@ fn survives(domain: u16, flags: &[&str], check: impl Fn(&Value, &[Value])) {
     assert_eq!(start["state"]["label"], "active", "{start}");
     let r = rig.request(&["swing", "--freq", "2", "--duration", "4"]);
     assert_eq!(r["success"], true, "{r}");
-    std::thread::sleep(Duration::from_millis(300));
+    // Past the last scheduled fault (the emulator's clock started before the request).
+    std::thread::sleep(Duration::from_millis(1000));
     rig.reactivate();
     let stats = rig.stop_nodes();
     let rows = rig.stop_emulator();
@@ -714,6 +714,9 @@ fn nothing_is_applied_before_activate() {
     let mut setup = Setup::new(61);
     setup.lockstep = true;
     setup.plant_file = "plant_hardware.yaml";
+    // SCHED_FIFO (which plant_hardware.yaml asks for) on a loop that never sleeps, as a
+    // lockstep run's, starves the DDS threads of a 2-core machine.
+    setup.bridge = vec!["realtime.thread_priority:=0".into()];
     let mut rig = Rig::start(setup);
     let s = rig.wait_state("unconfigured", Duration::from_secs(15));
     assert_eq!(s["state"]["label"], "unconfigured", "{s}");

@@ -10,6 +10,10 @@ use crate::model::{ModelParams, PamMap};
 use crate::plant::Measurement;
 use crate::safety::{Decision, SensorSnapshot};
 
+/// How far behind the newest sequence number a packet may arrive and still count as
+/// reordered; further behind, the board has restarted.
+pub const REORDER_WINDOW: u32 = 64;
+
 /// One accepted sensor packet, in SI.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BoardSample {
@@ -110,9 +114,10 @@ impl BoardFrontEnd {
                 self.counters.duplicates += 1;
                 return Err(Dropped::Duplicate(p.sequence));
             }
-            // A reboot is announced (BOOTED); an older sequence without it is a reordered or
-            // late packet.
-            let restarted = booted && p.sequence < seq;
+            // A reboot restarts the sequence: announced by BOOTED, or (when the first packets
+            // after it were lost, or a keep-alive re-armed the board before the host saw one)
+            // a sequence far behind the newest. A little behind is a reordered packet.
+            let restarted = p.sequence < seq && (booted || seq - p.sequence > REORDER_WINDOW);
             if restarted {
                 // Host time carries on from where the old board time stopped.
                 self.offset_us += board_us.saturating_sub(p.board_time_us) + 4000;
@@ -157,7 +162,7 @@ impl BoardFrontEnd {
             limit_low: inputs & protocol::inputs::LIMIT_LOW != 0,
             limit_high: inputs & protocol::inputs::LIMIT_HIGH != 0,
             board_faults: p.faults,
-            rebooted: rebooted || (booted && self.counters.accepted > 1),
+            rebooted,
         };
         Ok(BoardSample {
             measurement,
@@ -279,7 +284,14 @@ mod tests {
             ),
             (1, 1, 1)
         );
-        let mut bad = packet(2, 8000, 0);
+        // A reboot whose BOOTED packets were not seen: far behind is a restart too.
+        for k in 2..200 {
+            f.accept(&packet(k, k as u64 * 4000, 0)).unwrap();
+        }
+        let s = f.accept(&packet(5, 20000, 0)).unwrap();
+        assert!(s.snapshot.rebooted);
+        assert_eq!(f.counters.reboots, 2);
+        let mut bad = packet(6, 24000, 0);
         bad[10] ^= 0xff;
         assert!(matches!(
             f.accept(&bad),

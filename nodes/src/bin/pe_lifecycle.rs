@@ -6,6 +6,7 @@
 //!   pe_lifecycle set activate              a transition, by label or id
 //!   pe_lifecycle list                      the transitions available now
 //!   pe_lifecycle clear-fault               clear a latched fault (the cause must be gone)
+//!   pe_lifecycle wait active               until the bridge is active (or --timeout)
 //!   pe_lifecycle --node /pe_arm/plant_bridge --json ... [--ros-args ...]
 
 use clap::{Parser, Subcommand};
@@ -47,6 +48,8 @@ enum What {
     List,
     /// Clear a latched fault (refused while its cause persists); then `set activate`.
     ClearFault,
+    /// Wait until the node is in this state (a label: unconfigured, inactive, active, ...).
+    Wait { state: String },
 }
 
 /// Sends `q` until a reply comes (only for idempotent calls) or the deadline passes.
@@ -188,6 +191,16 @@ async fn run(cli: Cli, args: RosArgs) -> Result<serde_json::Value, NodeError> {
                 .current_state;
             serde_json::json!({"success": r.success, "transition": word,
                 "before": state(&before), "state": state(&after)})
+        }
+        What::Wait { state: want } => {
+            let mut now = before;
+            while now.label != want && tokio::time::Instant::now() < deadline {
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                now = call_idempotent(&get, msg::GetStateRequest::default(), deadline)
+                    .await?
+                    .current_state;
+            }
+            serde_json::json!({"success": now.label == want, "waited_for": want, "state": state(&now)})
         }
         What::ClearFault => {
             tokio::time::timeout_at(deadline, clear.wait_for_service(&rn.node))
