@@ -21,6 +21,7 @@ pub mod plan;
 pub mod plant;
 pub mod preset;
 pub mod safety;
+pub mod suite;
 pub mod task;
 
 pub use model::{Control, State};

@@ -16,7 +16,7 @@ pub use pe::{
 pub use ros2_client::builtin_interfaces::Time;
 pub use standard::{
     trigger_service_type, Clock, DiagnosticArray, DiagnosticStatus, Header, JointState, KeyValue,
-    TriggerRequest, TriggerResponse,
+    StringMsg, TriggerRequest, TriggerResponse,
 };
 
 /// A ROS 2 interface type: its package and name, for `MessageTypeName::new(PACKAGE, NAME)`.

@@ -94,3 +94,10 @@ ros_type!(TriggerResponse, "std_srvs", "Trigger_Response");
 pub fn trigger_service_type() -> ros2_client::ServiceTypeName {
     ros2_client::ServiceTypeName::new("std_srvs", "Trigger")
 }
+
+/// `std_msgs/msg/String`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct StringMsg {
+    pub data: String,
+}
+ros_type!(StringMsg, "std_msgs", "String");

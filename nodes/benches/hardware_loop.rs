@@ -106,7 +106,7 @@ fn full_path(seconds: f64) {
             .spawn()
             .expect("node starts")
     };
-    let mut controllers = vec![
+    let mut controllers = [
         node(env!("CARGO_BIN_EXE_pam_converter"), &[]),
         node(env!("CARGO_BIN_EXE_motor_stabilizer"), &[]),
     ];

@@ -62,6 +62,18 @@ pub fn planned_trajectory(msg: &HybridTrajectory) -> Result<Option<PlannedTrajec
     }))
 }
 
+/// Compares this node's suite block with the plant bridge's (JSON from `pe_arm/suite`): the
+/// differences as one line, `None` when they agree.
+pub fn suite_mismatch(
+    here: &pe_hybrid::suite::SuiteBlock,
+    there_json: &str,
+) -> Result<Option<String>, String> {
+    let there: pe_hybrid::suite::SuiteBlock =
+        serde_json::from_str(there_json).map_err(|e| e.to_string())?;
+    let d = here.differences(&there);
+    Ok((!d.is_empty()).then(|| d.join("; ")))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -13,6 +13,9 @@ pub const PLANNER_SERVICE: &str = "planner/plan";
 pub const PRESSURE_COMMAND: &str = "pam/pressure_command";
 /// `pe_hybrid_msgs/MotorCommand` from the motor stabilizer.
 pub const MOTOR_COMMAND: &str = "motor/torque_command";
+/// `std_msgs/String` (JSON of `pe_hybrid::suite::SuiteBlock`, transient local) from the plant
+/// bridge: the model, rate and motor limit every node must share.
+pub const SUITE: &str = "suite";
 
 use crate::bag::codec::Kind;
 use crate::bag::OfferedQos;

@@ -506,3 +506,43 @@ fn parameters_set_at_run_time_obey_the_same_rules() {
         assert_eq!(now.values[1].double_value, 4.2);
     });
 }
+
+#[test]
+#[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
+fn a_node_with_another_model_than_the_plant_is_named_and_commands_only_safely() {
+    let _suite = Suite::start(37, false, &["plant_bridge"]);
+    let (mut watcher, rx) = watch(37);
+    let spawn = |exe: &str, extra: &[&str]| {
+        command(exe, 37)
+            .arg("--ros-args")
+            .arg("--params-file")
+            .arg(params("pe_arm.yaml"))
+            .args(extra)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let mut pam = spawn(
+        env!("CARGO_BIN_EXE_pam_converter"),
+        &["-p", "model.arm.mass:=5.0"],
+    );
+    let d = wait_for(&rx, Duration::from_secs(20), "model differs", |v| {
+        v["message"].as_str().is_some_and(|m| {
+            m.contains("differ from the plant bridge") && m.contains("model.arm.mass")
+        })
+    });
+    assert_eq!(d["level"], 2, "{d}");
+    let mut planner = spawn(
+        env!("CARGO_BIN_EXE_planner"),
+        &["-p", "model.valve.time_constant:=0.5"],
+    );
+    let r = request(37, &["swing", "--freq", "2", "--no-settle"]);
+    assert_eq!(r["success"], false, "{r}");
+    let m = r["message"].as_str().unwrap_or("");
+    assert!(m.contains("model.valve.time_constant"), "{r}");
+    for c in [&mut pam, &mut planner, &mut watcher] {
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+}

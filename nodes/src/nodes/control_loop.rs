@@ -10,6 +10,7 @@ use crate::ros::{qos, RosNode};
 use crate::topics;
 use futures::StreamExt;
 use pe_hybrid::control::PlannedTrajectory;
+use pe_hybrid::suite::SuiteBlock;
 use pe_hybrid_msgs::*;
 use serde::Serialize;
 use std::time::{Duration, Instant};
@@ -52,10 +53,15 @@ pub trait ControlLaw {
     fn safe(&mut self, header: Header) -> Self::Msg;
 }
 
-/// Checks the timing parameters every controller has.
-pub fn validate_timing(period: f64, stale_periods: u32) -> Result<(), String> {
+/// Checks the timing parameters every controller has: the period is the model's `dt`.
+pub fn validate_timing(period: f64, stale_periods: u32, dt: f64) -> Result<(), String> {
     if !(period.is_finite() && period > 0.0 && period <= 1.0) {
         return Err(format!("parameter `period` = {period} must be in (0, 1] s"));
+    }
+    if (period - dt).abs() > 1e-12 {
+        return Err(format!(
+            "parameters `period` = {period} and `model.dt` = {dt} disagree: the controllers run at the model's rate"
+        ));
     }
     if stale_periods == 0 {
         return Err("parameter `stale_periods` = 0 must be >= 1".into());
@@ -69,6 +75,8 @@ pub trait ControllerParams: NodeParams {
     fn period(&self) -> f64;
     /// Joint states missing for this many periods: go safe.
     fn stale_periods(&self) -> u32;
+    /// What this node must share with the rest of the suite.
+    fn suite(&self) -> SuiteBlock;
 }
 
 /// Runs a controller node until SIGINT/SIGTERM.
@@ -91,6 +99,9 @@ pub async fn run<L: ControlLaw>(
     let cmd_pub = rn
         .publisher::<L::Msg>(command_topic, qos::stream())
         .map_err(cfg)?;
+    let suite_sub = rn
+        .subscription::<StringMsg>(topics::SUITE, qos::latched())
+        .map_err(cfg)?;
     let mut diag = rn.diagnostics().map_err(cfg)?;
     rn.spin().map_err(cfg)?;
     let log = rn.logger.clone();
@@ -102,6 +113,9 @@ pub async fn run<L: ControlLaw>(
     let mut trajs = Box::pin(traj_sub.async_stream());
     let mut states = Box::pin(js_sub.async_stream());
     let mut pams = Box::pin(pam_sub.async_stream());
+    let mut suites = Box::pin(suite_sub.async_stream());
+    // Differences from the plant bridge's suite block: while any, only safe commands.
+    let mut mismatch: Option<String> = None;
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
     let (mut published, mut failed) = (0u64, 0u64);
@@ -124,6 +138,22 @@ pub async fn run<L: ControlLaw>(
             Some(Ok((m, _))) = pams.next() => {
                 if m.torque.is_finite() {
                     last_pam = Some((m.header.stamp.to_nanos(), m.torque));
+                }
+            }
+            Some(Ok((m, _))) = suites.next() => {
+                match crate::convert::suite_mismatch(&params.suite(), &m.data) {
+                    Ok(None) => {
+                        if mismatch.take().is_some() {
+                            log.info("the suite block agrees with the plant bridge's again");
+                        }
+                    }
+                    Ok(Some(d)) => {
+                        let msg = format!("this node's model or limits differ from the plant bridge's: {d}; sending only safe commands until they agree (restart it with the suite's parameters)");
+                        log.error(&msg);
+                        diag.report(DiagnosticStatus::ERROR, &msg, &[], last_state.as_ref().map_or(0.0, |s| s.2));
+                        mismatch = Some(d);
+                    }
+                    Err(e) => log.warn(&format!("unreadable suite block from the plant bridge: {e}")),
                 }
             }
             Some(r) = trajs.next() => match r {
@@ -189,6 +219,14 @@ pub async fn run<L: ControlLaw>(
                         Err(e) => log.warn(&format!("parameters changed but not applied: {e}")),
                     }
                     params = p;
+                }
+                if mismatch.is_some() {
+                    match cmd_pub.publish(law.safe(m.header.clone())) {
+                        Ok(()) => published += 1,
+                        Err(_) => failed += 1,
+                    }
+                    last_state = Some((Instant::now(), m.header, t));
+                    continue;
                 }
                 let (cmd, status) = law.command(m.header.clone(), &sample, plan.as_ref());
                 let report = last_status

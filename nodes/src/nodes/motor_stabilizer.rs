@@ -38,7 +38,7 @@ impl Default for MotorStabilizerParams {
 
 impl NodeParams for MotorStabilizerParams {
     fn validate(&self) -> Result<(), String> {
-        control_loop::validate_timing(self.period, self.stale_periods)?;
+        control_loop::validate_timing(self.period, self.stale_periods, self.model.dt)?;
         let m = &self.motor;
         if !(m.motor_limit.is_finite() && m.motor_limit >= 0.0) {
             return Err(format!(
@@ -72,6 +72,9 @@ impl ControllerParams for MotorStabilizerParams {
     }
     fn stale_periods(&self) -> u32 {
         self.stale_periods
+    }
+    fn suite(&self) -> pe_hybrid::suite::SuiteBlock {
+        pe_hybrid::suite::SuiteBlock::new(&self.model, Some(self.motor.motor_limit))
     }
 }
 

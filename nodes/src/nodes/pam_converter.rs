@@ -38,7 +38,7 @@ impl Default for PamConverterParams {
 
 impl NodeParams for PamConverterParams {
     fn validate(&self) -> Result<(), String> {
-        control_loop::validate_timing(self.period, self.stale_periods)?;
+        control_loop::validate_timing(self.period, self.stale_periods, self.model.dt)?;
         for (k, v) in [
             ("pi.kp", self.pi.kp),
             ("pi.ki", self.pi.ki),
@@ -62,6 +62,9 @@ impl ControllerParams for PamConverterParams {
     }
     fn stale_periods(&self) -> u32 {
         self.stale_periods
+    }
+    fn suite(&self) -> pe_hybrid::suite::SuiteBlock {
+        pe_hybrid::suite::SuiteBlock::new(&self.model, None)
     }
 }
 

@@ -198,6 +198,9 @@ pub async fn run() -> Result<(), NodeError> {
     let pam_sub = rn
         .subscription::<PamState>(topics::PAM_STATE, qos::reliable(10))
         .map_err(cfg)?;
+    let suite_sub = rn
+        .subscription::<StringMsg>(topics::SUITE, qos::latched())
+        .map_err(cfg)?;
     let mut diag = rn.diagnostics().map_err(cfg)?;
     rn.spin().map_err(cfg)?;
     let log = rn.logger.clone();
@@ -217,6 +220,9 @@ pub async fn run() -> Result<(), NodeError> {
     let mut js = Box::pin(js_sub.async_stream());
     let mut pam = Box::pin(pam_sub.async_stream());
     let mut requests = Box::pin(server.receive_request_stream());
+    let mut suites = Box::pin(suite_sub.async_stream());
+    // Differences from the plant bridge's model: while any, executions are refused.
+    let mut mismatch: Option<String> = None;
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
     diag.report(DiagnosticStatus::OK, "ready", &[], 0.0);
@@ -226,6 +232,20 @@ pub async fn run() -> Result<(), NodeError> {
             _ = &mut shutdown => break,
             Some(Ok((m, _))) = pam.next() => {
                 if m.torque.is_finite() { last_pam = m.torque; }
+            }
+            Some(Ok((m, _))) = suites.next() => {
+                let here = pe_hybrid::suite::SuiteBlock::new(&rn.params().model, None);
+                match crate::convert::suite_mismatch(&here, &m.data) {
+                    Ok(d) => {
+                        if let Some(d) = &d {
+                            let msg = format!("the planner's model differs from the plant bridge's: {d}; executions are refused until they agree");
+                            log.error(&msg);
+                            diag.report(DiagnosticStatus::ERROR, &msg, &[], arm.map_or(0.0, |a| a.stamp));
+                        }
+                        mismatch = d;
+                    }
+                    Err(e) => log.warn(&format!("unreadable suite block from the plant bridge: {e}")),
+                }
             }
             Some(Ok((m, _))) = js.next() => {
                 let ok = m.position.first().is_some_and(|v| v.is_finite())
@@ -254,7 +274,11 @@ pub async fn run() -> Result<(), NodeError> {
                     }
                     Ok((preset, overrides)) => {
                         let fresh = arm.filter(|a| a.received.elapsed().as_secs_f64() <= params.state_timeout);
-                        if req.execute && fresh.is_none() {
+                        if let (true, Some(d)) = (req.execute, &mismatch) {
+                            let message = format!("cannot execute: the planner's model differs from the plant bridge's ({d})");
+                            log.warn(&message);
+                            failure(message)
+                        } else if req.execute && fresh.is_none() {
                             let message = format!(
                                 "cannot execute: no joint state from the arm on {} in the last {} s",
                                 rn.names.resolve(topics::JOINT_STATES).unwrap_or_default(), params.state_timeout);

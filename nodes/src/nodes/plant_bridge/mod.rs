@@ -24,6 +24,7 @@ use pe_hybrid::lifecycle::{CallbackResult, PrimaryState, Transition};
 use pe_hybrid::plant::SimPlant;
 use pe_hybrid::safety::guard::Arbitration;
 use pe_hybrid::safety::{Decision, Fault, Guard};
+use pe_hybrid::suite::SuiteBlock;
 use pe_hybrid_msgs::*;
 use report::Reporter;
 use std::time::{Duration, Instant};
@@ -98,12 +99,20 @@ pub async fn run_with<D: PlantDriver>(
     let mcmd_sub = rn
         .subscription::<MotorCommand>(topics::MOTOR_COMMAND, qos::reliable(10))
         .map_err(cfg)?;
+    let suite_pub = rn
+        .publisher::<StringMsg>(topics::SUITE, qos::latched())
+        .map_err(cfg)?;
     let diag = rn.diagnostics().map_err(cfg)?;
     let mut lifecycle = LifecycleServer::new(&mut rn).map_err(cfg)?;
     rn.spin().map_err(cfg)?;
     let log = rn.logger.clone();
     let mut watch = rn.param_watch();
     log.info(&driver.describe());
+    // The block every node must share, for the controllers and the planner to check.
+    let block = SuiteBlock::new(&params.model, Some(params.sim.motor_limit));
+    let _ = suite_pub.publish(StringMsg {
+        data: serde_json::to_string(&block).unwrap_or_default(),
+    });
 
     let mut pcmds = Box::pin(pcmd_sub.async_stream());
     let mut mcmds = Box::pin(mcmd_sub.async_stream());
