@@ -13,7 +13,7 @@ launch:
     description: "sim (the simulated arm), hardware (the I/O board at board:=), or emulator (starts pe_board_emulator)"
 - arg:
     name: board
-    default: "127.0.0.1:7400"
+    default: "127.0.0.1:7300"
     description: "the I/O board's IP:PORT (plant:=hardware or emulator)"
 - arg:
     name: emulator_args

@@ -55,7 +55,7 @@ impl Setup {
     fn new(domain: u16) -> Self {
         Self {
             domain,
-            port: 7400 + domain,
+            port: 7000 + domain,
             emulator: vec![],
             lockstep: false,
             bridge: vec![],

@@ -3,7 +3,7 @@
 //! hardware bridge can be run and tested without the rig.
 //!
 //! ```text
-//! pe_board_emulator [--bind 127.0.0.1:7400] [--peer ADDR] [--lockstep] [--log FILE] ...
+//! pe_board_emulator [--bind 127.0.0.1:7300] [--peer ADDR] [--lockstep] [--log FILE] ...
 //! ```
 //! SIGUSR1 presses the e-stop input, SIGUSR2 releases it; SIGINT/SIGTERM stop cleanly
 //! (the log is flushed). See `--help` for every flag.
@@ -42,7 +42,7 @@ struct Cli {
     #[arg(long, value_name = "FILE")]
     hardware: Option<PathBuf>,
     /// UDP address to listen on.
-    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:7400")]
+    #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:7300")]
     bind: SocketAddr,
     /// Also send every sensor packet here (besides the address the last well-formed
     /// command came from).

@@ -34,7 +34,7 @@ pub struct BoardParams {
 impl Default for BoardParams {
     fn default() -> Self {
         Self {
-            address: "127.0.0.1:7400".into(),
+            address: "127.0.0.1:7300".into(),
             bind: "127.0.0.1:0".into(),
             velocity_cutoff: 40.0,
         }

@@ -139,7 +139,8 @@ mod tests {
         for us in 1..=100 {
             h.record(us as f64 * 5.0); // 5 .. 500 µs
         }
-        assert_eq!(h.percentile(0.5), 250.0);
+        // The 50th of 100 values is 250 µs, in the bin [250, 260): its upper edge.
+        assert_eq!(h.percentile(0.5), 260.0);
         assert_eq!(h.percentile(0.99), 500.0);
         h.record(5000.0);
         assert_eq!(h.percentile(1.0), 5000.0);
