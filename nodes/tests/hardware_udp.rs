@@ -65,6 +65,10 @@ impl Setup {
     }
 }
 
+/// One rig at a time: each is five processes, some of them in a loop that never sleeps
+/// (lockstep); two at once on a 2-core machine starve each other's DDS discovery.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// The running suite; everything is stopped when dropped.
 struct Rig {
     setup: Setup,
@@ -72,10 +76,14 @@ struct Rig {
     emulator: Option<Child>,
     nodes: Vec<(String, Child)>,
     logs: usize,
+    /// Released after `drop` has stopped every process (fields drop after it).
+    _turn: std::sync::MutexGuard<'static, ()>,
 }
 
 impl Rig {
     fn start(setup: Setup) -> Self {
+        // A test that failed while holding the turn poisons it; the next one may go on.
+        let turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
         let dir = tempfile::tempdir().unwrap();
         let mut rig = Rig {
             setup,
@@ -83,6 +91,7 @@ impl Rig {
             emulator: None,
             nodes: vec![],
             logs: 0,
+            _turn: turn,
         };
         if !rig.setup.sim {
             rig.start_emulator();
