@@ -27,7 +27,11 @@ cargo clippy --workspace --all-targets -q -- -D warnings
 echo "== tests, DDS ones included (network namespace with loopback only)"
 log=$(mktemp)
 status=0
-if ! isolated cargo test --workspace -q -- --include-ignored 2>&1 | tee "$log"; then status=1; fi
+if ! isolated cargo test --workspace -q -- --include-ignored --skip udp_path_ 2>&1 | tee "$log"; then status=1; fi
+# The hardware path over UDP: each test is five processes, some in loops that never sleep
+# (lockstep), so they run one at a time, in a namespace of their own.
+echo "== the hardware path over UDP against the board emulator (network namespace with loopback only)"
+if ! isolated cargo test -q -p pe_hybrid_nodes --test hardware_udp -- --include-ignored --test-threads 1 2>&1 | tee -a "$log"; then status=1; fi
 if [ -x tests/interop/run_interop.sh ]; then
   echo "== interoperability with Cyclone DDS (Python peer)"
   cargo build --release -q -p pe_hybrid_nodes --bins --example managed_node

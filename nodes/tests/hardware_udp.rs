@@ -107,6 +107,17 @@ impl Rig {
         rig
     }
 
+    /// A process's stderr, appended to `NAME.log` in the rig's directory (shown if the test
+    /// fails).
+    fn log_file(&self, name: &str) -> Stdio {
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(self.dir.path().join(format!("{name}.log")))
+            .map(Stdio::from)
+            .unwrap_or_else(|_| Stdio::null())
+    }
+
     fn emulator_log(&self) -> PathBuf {
         self.dir.path().join(format!("emulator{}.jsonl", self.logs))
     }
@@ -127,7 +138,7 @@ impl Rig {
         }
         let child = c
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stderr(self.log_file("emulator"))
             .spawn()
             .unwrap();
         self.emulator = Some(child);
@@ -183,7 +194,7 @@ impl Rig {
         }
         let child = c
             .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stderr(self.log_file(name))
             .spawn()
             .unwrap();
         self.nodes.push((name.to_string(), child));
@@ -216,7 +227,7 @@ impl Rig {
         json_line(
             ros(env!("CARGO_BIN_EXE_pe_lifecycle"), self.setup.domain)
                 .args(args)
-                .args(["--json", "--timeout", "20"]),
+                .args(["--json", "--timeout", "40"]),
         )
     }
 
@@ -247,6 +258,25 @@ impl Drop for Rig {
             let _ = c.wait();
         }
         self.kill_emulator();
+        if std::thread::panicking() {
+            // What the processes said, for a failure in CI.
+            let mut logs: Vec<_> = std::fs::read_dir(self.dir.path())
+                .into_iter()
+                .flatten()
+                .flatten()
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|x| x == "log"))
+                .collect();
+            logs.sort();
+            for p in logs {
+                let text = std::fs::read_to_string(&p).unwrap_or_default();
+                let lines: Vec<&str> = text.lines().collect();
+                eprintln!("--- {} (last 15 of {} lines)", p.display(), lines.len());
+                for l in &lines[lines.len().saturating_sub(15)..] {
+                    eprintln!("{l}");
+                }
+            }
+        }
     }
 }
 
@@ -323,7 +353,7 @@ fn check_log(rows: &[Value], pressure_max: f64, torque_max: f64, max_age: i64) -
 
 #[test]
 #[ignore = "starts DDS participants and UDP sockets: run in a loopback-only network namespace (tests/run_all.sh)"]
-fn swing_and_swing_up_over_udp_track_within_one_and_a_half_times_the_simulation() {
+fn udp_path_swing_and_swing_up_over_udp_track_within_one_and_a_half_times_the_simulation() {
     let mut results = vec![];
     for sim in [true, false] {
         let mut setup = Setup::new(51 + u16::from(sim));
@@ -367,7 +397,7 @@ fn survives(domain: u16, flags: &[&str], check: impl Fn(&Value, &[Value])) {
     // Real time on a 2-core VM that stalls: a dead link is 0.25 s without a valid packet.
     setup.bridge = vec!["safety.sensor_timeout:=0.25".into()];
     let mut rig = Rig::start(setup);
-    let start = rig.wait_state("active", Duration::from_secs(15));
+    let start = rig.wait_state("active", Duration::from_secs(40));
     assert_eq!(start["state"]["label"], "active", "{start}");
     let r = rig.request(&["swing", "--freq", "2", "--duration", "4"]);
     assert_eq!(r["success"], true, "{r}");
@@ -386,7 +416,7 @@ fn link(stats: &Value, k: &str) -> u64 {
 
 #[test]
 #[ignore = "starts DDS participants and UDP sockets: run in a loopback-only network namespace (tests/run_all.sh)"]
-fn five_percent_packet_loss() {
+fn udp_path_five_percent_packet_loss() {
     survives(53, &["--loss", "0.05"], |stats, rows| {
         assert!(link(stats, "lost") > 10, "{stats}");
         let dropped = rows.last().unwrap()["link"]["dropped_in"].as_u64().unwrap();
@@ -396,7 +426,7 @@ fn five_percent_packet_loss() {
 
 #[test]
 #[ignore = "starts DDS participants and UDP sockets: run in a loopback-only network namespace (tests/run_all.sh)"]
-fn twenty_millisecond_stalls() {
+fn udp_path_twenty_millisecond_stalls() {
     survives(
         54,
         &["--stall-every", "1", "--stall-ms", "20"],
@@ -414,7 +444,7 @@ fn twenty_millisecond_stalls() {
 
 #[test]
 #[ignore = "starts DDS participants and UDP sockets: run in a loopback-only network namespace (tests/run_all.sh)"]
-fn duplicates_reordering_and_corrupted_packets() {
+fn udp_path_duplicates_reordering_and_corrupted_packets() {
     survives(
         55,
         &[
@@ -435,7 +465,7 @@ fn duplicates_reordering_and_corrupted_packets() {
 
 #[test]
 #[ignore = "starts DDS participants and UDP sockets: run in a loopback-only network namespace (tests/run_all.sh)"]
-fn wrong_protocol_version_and_board_reboot() {
+fn udp_path_wrong_protocol_version_and_board_reboot() {
     survives(
         56,
         &[
@@ -456,12 +486,12 @@ fn wrong_protocol_version_and_board_reboot() {
 
 #[test]
 #[ignore = "starts DDS participants and UDP sockets: run in a loopback-only network namespace (tests/run_all.sh)"]
-fn emulator_killed_and_restarted() {
+fn udp_path_emulator_killed_and_restarted() {
     let mut setup = Setup::new(57);
     setup.bridge = vec!["safety.sensor_timeout:=0.25".into()];
     let mut rig = Rig::start(setup);
     assert_eq!(
-        rig.wait_state("active", Duration::from_secs(15))["state"]["label"],
+        rig.wait_state("active", Duration::from_secs(40))["state"]["label"],
         "active"
     );
     std::thread::sleep(Duration::from_secs(1));
@@ -497,12 +527,12 @@ fn emulator_killed_and_restarted() {
 
 #[test]
 #[ignore = "starts DDS participants and UDP sockets: run in a loopback-only network namespace (tests/run_all.sh)"]
-fn estop_mid_swing_vents_within_one_period_and_latches_until_cleared() {
+fn udp_path_estop_mid_swing_vents_within_one_period_and_latches_until_cleared() {
     let mut setup = Setup::new(58);
     setup.bridge = vec!["safety.sensor_timeout:=0.25".into()];
     let mut rig = Rig::start(setup);
     assert_eq!(
-        rig.wait_state("active", Duration::from_secs(15))["state"]["label"],
+        rig.wait_state("active", Duration::from_secs(40))["state"]["label"],
         "active"
     );
     let mut req = ros(env!("CARGO_BIN_EXE_pe_request"), 58)
@@ -624,12 +654,12 @@ fn set_parameters(domain: u16, node: &str, values: &[(&str, f64)]) -> Vec<(bool,
 
 #[test]
 #[ignore = "starts DDS participants and UDP sockets: run in a loopback-only network namespace (tests/run_all.sh)"]
-fn limits_set_at_run_time_clamp_what_is_applied() {
+fn udp_path_limits_set_at_run_time_clamp_what_is_applied() {
     let mut setup = Setup::new(59);
     setup.lockstep = true;
     let mut rig = Rig::start(setup);
     assert_eq!(
-        rig.wait_state("active", Duration::from_secs(15))["state"]["label"],
+        rig.wait_state("active", Duration::from_secs(40))["state"]["label"],
         "active"
     );
     // The 4 Hz swing asks for up to about 230 N m and 0.4 MPa, and reaches 0.87 rad.
@@ -688,12 +718,12 @@ fn limits_set_at_run_time_clamp_what_is_applied() {
 
 #[test]
 #[ignore = "starts DDS participants and UDP sockets: run in a loopback-only network namespace (tests/run_all.sh)"]
-fn a_controller_gain_set_at_run_time_changes_the_commands() {
+fn udp_path_a_controller_gain_set_at_run_time_changes_the_commands() {
     let mut setup = Setup::new(60);
     setup.lockstep = true;
     let mut rig = Rig::start(setup);
     assert_eq!(
-        rig.wait_state("active", Duration::from_secs(15))["state"]["label"],
+        rig.wait_state("active", Duration::from_secs(40))["state"]["label"],
         "active"
     );
     let r = set_parameters(
@@ -719,7 +749,7 @@ fn a_controller_gain_set_at_run_time_changes_the_commands() {
 
 #[test]
 #[ignore = "starts DDS participants and UDP sockets: run in a loopback-only network namespace (tests/run_all.sh)"]
-fn nothing_is_applied_before_activate() {
+fn udp_path_nothing_is_applied_before_activate() {
     let mut setup = Setup::new(61);
     setup.lockstep = true;
     setup.plant_file = "plant_hardware.yaml";
@@ -727,7 +757,7 @@ fn nothing_is_applied_before_activate() {
     // lockstep run's, starves the DDS threads of a 2-core machine.
     setup.bridge = vec!["realtime.thread_priority:=0".into()];
     let mut rig = Rig::start(setup);
-    let s = rig.wait_state("unconfigured", Duration::from_secs(15));
+    let s = rig.wait_state("unconfigured", Duration::from_secs(40));
     assert_eq!(s["state"]["label"], "unconfigured", "{s}");
     // A plan executes while the bridge is not active: the controllers command, the board
     // gets nothing but enables off.
@@ -759,7 +789,7 @@ fn nothing_is_applied_before_activate() {
 
 #[test]
 #[ignore = "starts DDS participants and UDP sockets: run in a loopback-only network namespace (tests/run_all.sh)"]
-fn random_truncated_and_oversized_datagrams_never_crash_the_bridge_and_are_counted() {
+fn udp_path_random_truncated_and_oversized_datagrams_never_crash_the_bridge_and_are_counted() {
     let mut setup = Setup::new(62);
     let bridge_port = 7600;
     setup.bridge = vec![
@@ -768,7 +798,7 @@ fn random_truncated_and_oversized_datagrams_never_crash_the_bridge_and_are_count
     ];
     let mut rig = Rig::start(setup);
     assert_eq!(
-        rig.wait_state("active", Duration::from_secs(15))["state"]["label"],
+        rig.wait_state("active", Duration::from_secs(40))["state"]["label"],
         "active"
     );
     let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();

@@ -510,10 +510,10 @@ fn parameters_set_at_run_time_obey_the_same_rules() {
 #[test]
 #[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
 fn a_node_with_another_model_than_the_plant_is_named_and_commands_only_safely() {
-    let _suite = Suite::start(37, false, &["plant_bridge"]);
-    let (mut watcher, rx) = watch(37);
+    let _suite = Suite::start(39, false, &["plant_bridge"]);
+    let (mut watcher, rx) = watch(39);
     let spawn = |exe: &str, extra: &[&str]| {
-        command(exe, 37)
+        command(exe, 39)
             .arg("--ros-args")
             .arg("--params-file")
             .arg(params("pe_arm.yaml"))
@@ -538,7 +538,7 @@ fn a_node_with_another_model_than_the_plant_is_named_and_commands_only_safely() 
         &["-p", "model.valve.time_constant:=0.5"],
     );
     // Until the new planner has discovered the bridge it refuses for want of a joint state.
-    let mut r = request(37, &["swing", "--freq", "2", "--no-settle"]);
+    let mut r = request(39, &["swing", "--freq", "2", "--no-settle"]);
     for _ in 0..20 {
         if !r["message"]
             .as_str()
@@ -548,7 +548,7 @@ fn a_node_with_another_model_than_the_plant_is_named_and_commands_only_safely() 
             break;
         }
         std::thread::sleep(Duration::from_millis(500));
-        r = request(37, &["swing", "--freq", "2", "--no-settle"]);
+        r = request(39, &["swing", "--freq", "2", "--no-settle"]);
     }
     assert_eq!(r["success"], false, "{r}");
     let m = r["message"].as_str().unwrap_or("");
