@@ -216,28 +216,34 @@ impl Rig {
     }
 
     fn request(&self, args: &[&str]) -> Value {
-        json_line(
-            ros(env!("CARGO_BIN_EXE_pe_request"), self.setup.domain)
-                .args(args)
-                .args(["--json", "--timeout", "90"]),
-        )
+        first_contact(|| {
+            json_line(
+                ros(env!("CARGO_BIN_EXE_pe_request"), self.setup.domain)
+                    .args(args)
+                    .args(["--json", "--timeout", "90"]),
+            )
+        })
     }
 
     fn lifecycle(&self, args: &[&str]) -> Value {
-        json_line(
-            ros(env!("CARGO_BIN_EXE_pe_lifecycle"), self.setup.domain)
-                .args(args)
-                .args(["--json", "--timeout", "40"]),
-        )
+        first_contact(|| {
+            json_line(
+                ros(env!("CARGO_BIN_EXE_pe_lifecycle"), self.setup.domain)
+                    .args(args)
+                    .args(["--json", "--timeout", "20"]),
+            )
+        })
     }
 
     /// Waits until the bridge reports `label` (one client polling, as `pe_lifecycle wait`).
     fn wait_state(&self, label: &str, within: Duration) -> Value {
-        json_line(
-            ros(env!("CARGO_BIN_EXE_pe_lifecycle"), self.setup.domain)
-                .args(["wait", label, "--json", "--timeout"])
-                .arg(within.as_secs_f64().to_string()),
-        )
+        first_contact(|| {
+            json_line(
+                ros(env!("CARGO_BIN_EXE_pe_lifecycle"), self.setup.domain)
+                    .args(["wait", label, "--json", "--timeout"])
+                    .arg(within.as_secs_f64().to_string()),
+            )
+        })
     }
 
     /// clear_fault then activate, as a user recovers; asserts the bridge ends active.
@@ -278,6 +284,23 @@ impl Drop for Rig {
             }
         }
     }
+}
+
+/// Runs a client; if it never found its service (it sent nothing), runs a new one, up to
+/// three times. rustdds sometimes leaves a new participant without a match for a service for
+/// tens of seconds on a loaded 2-core machine (README, "Known limits"); a fresh participant
+/// finds it. Any other answer, failures included, is returned as it is.
+fn first_contact(run: impl Fn() -> Value) -> Value {
+    let mut r = run();
+    for _ in 0..2 {
+        let m = r["message"].as_str().unwrap_or("");
+        if !(m.contains("no lifecycle services") || m.contains("waiting for the planner service")) {
+            break;
+        }
+        eprintln!("client found no service ({m}); a new client");
+        r = run();
+    }
+    r
 }
 
 fn json_line(c: &mut Command) -> Value {
@@ -397,7 +420,7 @@ fn survives(domain: u16, flags: &[&str], check: impl Fn(&Value, &[Value])) {
     // Real time on a 2-core VM that stalls: a dead link is 0.25 s without a valid packet.
     setup.bridge = vec!["safety.sensor_timeout:=0.25".into()];
     let mut rig = Rig::start(setup);
-    let start = rig.wait_state("active", Duration::from_secs(40));
+    let start = rig.wait_state("active", Duration::from_secs(20));
     assert_eq!(start["state"]["label"], "active", "{start}");
     let r = rig.request(&["swing", "--freq", "2", "--duration", "4"]);
     assert_eq!(r["success"], true, "{r}");
@@ -491,7 +514,7 @@ fn udp_path_emulator_killed_and_restarted() {
     setup.bridge = vec!["safety.sensor_timeout:=0.25".into()];
     let mut rig = Rig::start(setup);
     assert_eq!(
-        rig.wait_state("active", Duration::from_secs(40))["state"]["label"],
+        rig.wait_state("active", Duration::from_secs(20))["state"]["label"],
         "active"
     );
     std::thread::sleep(Duration::from_secs(1));
@@ -532,7 +555,7 @@ fn udp_path_estop_mid_swing_vents_within_one_period_and_latches_until_cleared() 
     setup.bridge = vec!["safety.sensor_timeout:=0.25".into()];
     let mut rig = Rig::start(setup);
     assert_eq!(
-        rig.wait_state("active", Duration::from_secs(40))["state"]["label"],
+        rig.wait_state("active", Duration::from_secs(20))["state"]["label"],
         "active"
     );
     let mut req = ros(env!("CARGO_BIN_EXE_pe_request"), 58)
@@ -659,7 +682,7 @@ fn udp_path_limits_set_at_run_time_clamp_what_is_applied() {
     setup.lockstep = true;
     let mut rig = Rig::start(setup);
     assert_eq!(
-        rig.wait_state("active", Duration::from_secs(40))["state"]["label"],
+        rig.wait_state("active", Duration::from_secs(20))["state"]["label"],
         "active"
     );
     // The 4 Hz swing asks for up to about 230 N m and 0.4 MPa, and reaches 0.87 rad.
@@ -723,7 +746,7 @@ fn udp_path_a_controller_gain_set_at_run_time_changes_the_commands() {
     setup.lockstep = true;
     let mut rig = Rig::start(setup);
     assert_eq!(
-        rig.wait_state("active", Duration::from_secs(40))["state"]["label"],
+        rig.wait_state("active", Duration::from_secs(20))["state"]["label"],
         "active"
     );
     let r = set_parameters(
@@ -757,7 +780,7 @@ fn udp_path_nothing_is_applied_before_activate() {
     // lockstep run's, starves the DDS threads of a 2-core machine.
     setup.bridge = vec!["realtime.thread_priority:=0".into()];
     let mut rig = Rig::start(setup);
-    let s = rig.wait_state("unconfigured", Duration::from_secs(40));
+    let s = rig.wait_state("unconfigured", Duration::from_secs(20));
     assert_eq!(s["state"]["label"], "unconfigured", "{s}");
     // A plan executes while the bridge is not active: the controllers command, the board
     // gets nothing but enables off.
@@ -798,7 +821,7 @@ fn udp_path_random_truncated_and_oversized_datagrams_never_crash_the_bridge_and_
     ];
     let mut rig = Rig::start(setup);
     assert_eq!(
-        rig.wait_state("active", Duration::from_secs(40))["state"]["label"],
+        rig.wait_state("active", Duration::from_secs(20))["state"]["label"],
         "active"
     );
     let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();

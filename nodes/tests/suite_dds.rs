@@ -540,11 +540,8 @@ fn a_node_with_another_model_than_the_plant_is_named_and_commands_only_safely() 
     // Until the new planner has discovered the bridge it refuses for want of a joint state.
     let mut r = request(39, &["swing", "--freq", "2", "--no-settle"]);
     for _ in 0..20 {
-        if !r["message"]
-            .as_str()
-            .unwrap_or("")
-            .contains("no joint state")
-        {
+        let m = r["message"].as_str().unwrap_or("");
+        if !m.contains("no joint state") && !m.contains("not announced its model") {
             break;
         }
         std::thread::sleep(Duration::from_millis(500));

@@ -221,8 +221,10 @@ pub async fn run() -> Result<(), NodeError> {
     let mut pam = Box::pin(pam_sub.async_stream());
     let mut requests = Box::pin(server.receive_request_stream());
     let mut suites = Box::pin(suite_sub.async_stream());
-    // Differences from the plant bridge's model: while any, executions are refused.
+    // Differences from the plant bridge's model: while any, executions are refused; and
+    // until its block has come, too.
     let mut mismatch: Option<String> = None;
+    let mut suite_seen = false;
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
     diag.report(DiagnosticStatus::OK, "ready", &[], 0.0);
@@ -243,6 +245,7 @@ pub async fn run() -> Result<(), NodeError> {
                             diag.report(DiagnosticStatus::ERROR, &msg, &[], arm.map_or(0.0, |a| a.stamp));
                         }
                         mismatch = d;
+                        suite_seen = true;
                     }
                     Err(e) => log.warn(&format!("unreadable suite block from the plant bridge: {e}")),
                 }
@@ -282,6 +285,12 @@ pub async fn run() -> Result<(), NodeError> {
                             let message = format!(
                                 "cannot execute: no joint state from the arm on {} in the last {} s",
                                 rn.names.resolve(topics::JOINT_STATES).unwrap_or_default(), params.state_timeout);
+                            log.warn(&message);
+                            failure(message)
+                        } else if req.execute && !suite_seen {
+                            let message = format!(
+                                "cannot execute: the plant bridge has not announced its model on {} yet",
+                                rn.names.resolve(topics::SUITE).unwrap_or_default());
                             log.warn(&message);
                             failure(message)
                         } else {
