@@ -4,28 +4,9 @@ use pe_hybrid::ilqg::Solver;
 use pe_hybrid::model::ModelParams;
 use pe_hybrid::preset::{Overrides, Preset};
 use pe_hybrid::task::HybridProblem;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+#[path = "common/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::allocations;
 
 #[test]
 fn iterations_allocate_nothing() {
@@ -39,13 +20,13 @@ fn iterations_allocate_nothing() {
             .unwrap();
         let problem = HybridProblem::new(&ModelParams::default(), &spec);
         let mut solver = Solver::new(p.solver, &problem, &problem.initial_controls()).unwrap();
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
+        let before = allocations();
         let mut iterations = 0;
         while solver.stop_reason().is_none() && iterations < 30 {
             solver.iterate(&problem);
             iterations += 1;
         }
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
+        let after = allocations();
         assert!(iterations >= 3);
         assert_eq!(
             after - before,

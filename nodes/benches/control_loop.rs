@@ -6,34 +6,14 @@
 //! unprivileged user namespaces): it runs every node in a private network namespace that has
 //! only loopback.
 
+#[path = "common/netns.rs"]
+mod netns;
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
 fn main() {
-    let seconds: f64 = std::env::args()
-        .skip(1)
-        .find_map(|a| a.parse().ok())
-        .unwrap_or(20.0);
-    if std::env::var_os("PE_HYBRID_NETNS").is_none() {
-        // Re-run inside a loopback-only network namespace.
-        let me = std::env::current_exe().expect("own path");
-        let status = Command::new("unshare")
-            .args([
-                "--net",
-                "--map-root-user",
-                "--",
-                "sh",
-                "-c",
-                "ip link set lo up && exec \"$0\" \"$@\"",
-            ])
-            .arg(&me)
-            .arg(seconds.to_string())
-            .env("PE_HYBRID_NETNS", "1")
-            .status()
-            .expect("unshare runs");
-        std::process::exit(status.code().unwrap_or(1));
-    }
+    let seconds = netns::seconds_in_loopback_netns(20.0);
     let params = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../params/pe_arm.yaml");
     let stats = std::env::temp_dir().join(format!("pe_hybrid_loop_{}.json", std::process::id()));
     let node = |exe: &str, extra: &[String]| {

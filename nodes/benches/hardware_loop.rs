@@ -9,6 +9,8 @@
 //! `cargo bench -p pe_hybrid_nodes --bench hardware_loop [-- SECONDS]`. Needs root (or
 //! unprivileged user namespaces): it runs in a private network namespace with only lo.
 
+#[path = "common/netns.rs"]
+mod netns;
 use pe_hybrid::hardware::frontend::BoardFrontEnd;
 use pe_hybrid::hardware::{Calibration, CommandPacket, SensorPacket, COMMAND_PACKET_LEN};
 use pe_hybrid::model::ModelParams;
@@ -161,28 +163,7 @@ fn full_path(seconds: f64) {
 }
 
 fn main() {
-    let seconds: f64 = std::env::args()
-        .skip(1)
-        .find_map(|a| a.parse().ok())
-        .unwrap_or(20.0);
-    if std::env::var_os("PE_HYBRID_NETNS").is_none() {
-        let me = std::env::current_exe().expect("own path");
-        let status = Command::new("unshare")
-            .args([
-                "--net",
-                "--map-root-user",
-                "--",
-                "sh",
-                "-c",
-                "ip link set lo up && exec \"$0\" \"$@\"",
-            ])
-            .arg(&me)
-            .arg(seconds.to_string())
-            .env("PE_HYBRID_NETNS", "1")
-            .status()
-            .expect("unshare runs");
-        std::process::exit(status.code().unwrap_or(1));
-    }
+    let seconds = netns::seconds_in_loopback_netns(20.0);
     udp_round_trip(20_000);
     full_path(seconds);
 }

@@ -11,22 +11,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-fn params(file: &str) -> String {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../params")
-        .join(file)
-        .display()
-        .to_string()
-}
-
-fn ros(exe: &str, domain: u16) -> Command {
-    let mut c = Command::new(exe);
-    c.env("ROS_DOMAIN_ID", domain.to_string())
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .env("ROS_LOCALHOST_ONLY", "1")
-        .env_remove("RMW_IMPLEMENTATION");
-    c
-}
+mod common;
+use common::{params, ros_command as ros};
 
 fn signal(child: &Child, sig: i32) {
     // SAFETY: kill(2) with a pid we own.
