@@ -6,27 +6,12 @@
 
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-fn params(file: &str) -> String {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../params")
-        .join(file)
-        .display()
-        .to_string()
-}
-
-fn command(exe: &str, domain: u16) -> Command {
-    let mut c = Command::new(exe);
-    c.env("ROS_DOMAIN_ID", domain.to_string())
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .env("ROS_LOCALHOST_ONLY", "1")
-        .env_remove("RMW_IMPLEMENTATION");
-    c
-}
+mod common;
+use common::{params, ros_command as command};
 
 /// The four nodes, killed when dropped.
 struct Suite {
@@ -262,6 +247,11 @@ fn a_killed_controller_makes_the_arm_go_safe_and_the_loop_resumes_after_restart(
                 .is_some_and(|m| m.contains("no joint state"))
     });
     suite.spawn("plant_bridge");
+    // A fresh watcher: a subscriber that had matched the killed bridge's participant does
+    // not always match its successor's /diagnostics writer (rustdds; README, Known limits).
+    let _ = watcher.kill();
+    let _ = watcher.wait();
+    let (mut watcher, rx) = watch(33);
     wait_for(
         &rx,
         Duration::from_secs(20),
