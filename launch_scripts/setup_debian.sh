@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# Installs what pe_hybrid needs on Debian (only what is missing), and with `--python` the
-# Python venv (.venv) with the independent DDS and rosbag peers the interop tests use.
+# Installs what pe_hybrid needs on Debian (only what is missing), builds the patched DDS stack
+# (launch_scripts/patch_crates.sh: the published rustdds and ros2-client with
+# third_party/patches applied), and with `--python` the Python venv (.venv) with the
+# independent DDS and rosbag peers the interop tests use.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 need=()
-for pkg in pkg-config libfontconfig1-dev fonts-dejavu-core iproute2 util-linux python3-venv; do
+for pkg in patch pkg-config libfontconfig1-dev fonts-dejavu-core iproute2 util-linux python3-venv; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need+=("$pkg")
 done
 if ((${#need[@]})); then
@@ -13,6 +15,7 @@ if ((${#need[@]})); then
   $sudo_ apt-get update -q && $sudo_ apt-get install -y -q --no-install-recommends "${need[@]}"
 fi
 command -v cargo >/dev/null || { echo "error: cargo not found: install Rust 1.88 or newer (rustup) first" >&2; exit 1; }
+launch_scripts/patch_crates.sh
 if [ "${1:-}" = "--python" ]; then
   if [ ! -x .venv/bin/python ] || ! .venv/bin/python -c 'import cyclonedds, rosbags' 2>/dev/null; then
     echo "== creating .venv with cyclonedds and rosbags"
