@@ -6,7 +6,18 @@
 #   with ROS 2:    ros2 launch pe_hybrid pe_arm.launch.yaml lockstep:=true
 #   without ROS 2: target/release/pe_launch launch_scripts/pe_arm.launch.yaml lockstep:=true
 # record:=true also records every suite topic (bag:=DIR, bag_storage:=mcap|sqlite3).
+# Over two machines: side:=robot on the arm's computer (bridge, controllers, emulator),
+# side:=workstation record:=true on the other (planner, recorder); README "Two machines".
 launch:
+- arg:
+    name: side
+    default: "all"
+    choices: ["all", "robot", "workstation"]
+    description: "all (one machine), robot (plant bridge, controllers, board emulator) or workstation (planner; the recorder with record:=true)"
+- arg:
+    name: robot_side
+    default: "$(not-equals $(var side) workstation)"
+    description: "derived from side: whether this machine runs the robot's nodes"
 - arg:
     name: plant
     default: "sim"
@@ -53,13 +64,14 @@ launch:
     exec: pe_board_emulator
     name: board_emulator
     namespace: /pe_arm
-    if: "$(equals $(var plant) emulator)"
+    if: "$(equals $(var plant)-$(var robot_side) emulator-true)"
     args: "--bind $(var board) --hardware $(find-pkg-share pe_hybrid)/params/hardware.yaml --lockstep=$(var lockstep) $(var emulator_args)"
 - node:
     pkg: pe_hybrid
     exec: plant_bridge
     name: plant_bridge
     namespace: /pe_arm
+    if: "$(var robot_side)"
     param:
     - {from: "$(find-pkg-share pe_hybrid)/params/pe_arm.yaml"}
     - {from: "$(var lockstep_params)"}
@@ -72,6 +84,7 @@ launch:
     exec: pam_converter
     name: pam_converter
     namespace: /pe_arm
+    if: "$(var robot_side)"
     param:
     - {from: "$(find-pkg-share pe_hybrid)/params/pe_arm.yaml"}
     - {from: "$(var lockstep_params)"}
@@ -80,6 +93,7 @@ launch:
     exec: motor_stabilizer
     name: motor_stabilizer
     namespace: /pe_arm
+    if: "$(var robot_side)"
     param:
     - {from: "$(find-pkg-share pe_hybrid)/params/pe_arm.yaml"}
     - {from: "$(var lockstep_params)"}
@@ -88,6 +102,7 @@ launch:
     exec: planner
     name: planner
     namespace: /pe_arm
+    if: "$(not-equals $(var side) robot)"
     param:
     - {from: "$(find-pkg-share pe_hybrid)/params/pe_arm.yaml"}
     - {from: "$(var lockstep_params)"}

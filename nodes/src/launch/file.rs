@@ -49,6 +49,9 @@ struct ArgDecl {
     default: Option<String>,
     #[serde(default)]
     description: Option<String>,
+    /// The values the argument may take (as `ros2 launch` checks them).
+    #[serde(default)]
+    choices: Option<Vec<String>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -188,6 +191,15 @@ impl LaunchFile {
                     )
                 })?;
                 let v = substitute(&v, &args, share)?;
+                if let Some(choices) = &a.choices {
+                    if !choices.contains(&v) {
+                        return Err(format!(
+                            "launch argument `{}:={v}` is not one of: {}",
+                            a.name,
+                            choices.join(", ")
+                        ));
+                    }
+                }
                 args.insert(a.name.clone(), v);
             }
         }
@@ -331,6 +343,45 @@ mod tests {
         assert_eq!(lf.nodes.len(), 5);
         o.insert("record".to_string(), "maybe".to_string());
         assert!(LaunchFile::load(&path, &o).unwrap_err().contains("maybe"));
+    }
+
+    #[test]
+    fn one_side_of_a_two_machine_deployment() {
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../launch_scripts/pe_arm.launch.yaml");
+        let execs = |pairs: &[(&str, &str)]| -> Result<Vec<String>, String> {
+            let o: BTreeMap<String, String> = pairs
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect();
+            Ok(LaunchFile::load(&path, &o)?
+                .nodes
+                .into_iter()
+                .map(|n| n.exec)
+                .collect())
+        };
+        assert_eq!(
+            execs(&[("side", "robot")]).unwrap(),
+            ["plant_bridge", "pam_converter", "motor_stabilizer"]
+        );
+        assert_eq!(
+            execs(&[("side", "robot"), ("plant", "emulator")]).unwrap(),
+            [
+                "pe_board_emulator",
+                "plant_bridge",
+                "pam_converter",
+                "motor_stabilizer"
+            ]
+        );
+        assert_eq!(
+            execs(&[("side", "workstation"), ("record", "true")]).unwrap(),
+            ["recorder", "planner"]
+        );
+        let e = execs(&[("side", "laptop")]).unwrap_err();
+        assert!(
+            e.contains("side:=laptop") && e.contains("workstation"),
+            "{e}"
+        );
     }
 
     #[test]

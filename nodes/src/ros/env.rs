@@ -1,18 +1,25 @@
 //! The ROS 2 environment conventions ros2-client does not read itself: `ROS_DOMAIN_ID`,
 //! `ROS_LOCALHOST_ONLY` / `ROS_AUTOMATIC_DISCOVERY_RANGE`, and `RMW_IMPLEMENTATION` (which
-//! picks the service mapping).
+//! picks the service mapping), and `PE_HYBRID_DDS_INTERFACES` (which interfaces DDS uses).
 
 use ros2_client::ServiceMapping;
 
 /// What the environment asks for.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RosEnv {
     pub domain_id: u16,
     /// Discover and announce on 127.0.0.1 only.
     pub localhost_only: bool,
     /// Cyclone (`rmw_cyclonedds_cpp`) or Enhanced (`rmw_fastrtps_cpp`, the default).
     pub cyclone_services: bool,
+    /// `PE_HYBRID_DDS_INTERFACES`: the addresses of the interfaces DDS may use (comma
+    /// separated), for a host with several networks; empty means every interface. Ignored
+    /// when discovery is limited to localhost.
+    pub interfaces: Vec<std::net::IpAddr>,
 }
+
+/// The variable that names the interfaces DDS may use, by address.
+pub const INTERFACES_VAR: &str = "PE_HYBRID_DDS_INTERFACES";
 
 /// A malformed environment variable.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -59,10 +66,24 @@ impl RosEnv {
         };
         let cyclone_services =
             get("RMW_IMPLEMENTATION").is_some_and(|v| v.trim() == "rmw_cyclonedds_cpp");
+        let mut interfaces = Vec::new();
+        for a in get(INTERFACES_VAR)
+            .unwrap_or_default()
+            .split(',')
+            .map(str::trim)
+            .filter(|a| !a.is_empty())
+        {
+            interfaces.push(a.parse().map_err(|_| EnvError {
+                var: INTERFACES_VAR,
+                value: a.to_string(),
+                reason: "each comma-separated entry must be an IP address of this host",
+            })?);
+        }
         Ok(Self {
             domain_id,
             localhost_only,
             cyclone_services,
+            interfaces,
         })
     }
 
@@ -81,6 +102,8 @@ impl RosEnv {
         let mut b = DomainParticipantBuilder::new(self.domain_id);
         if self.localhost_only {
             b = b.with_only_networks([std::net::Ipv4Addr::LOCALHOST]);
+        } else if !self.interfaces.is_empty() {
+            b = b.with_only_networks(self.interfaces.iter().copied());
         }
         let dp = b
             .build()
@@ -129,6 +152,15 @@ mod tests {
             .localhost_only
         );
         assert!(env(&[("ROS_AUTOMATIC_DISCOVERY_RANGE", "moon")]).is_err());
+        assert_eq!(
+            env(&[(INTERFACES_VAR, "192.0.2.2, 10.1.2.3")])
+                .unwrap()
+                .interfaces
+                .len(),
+            2
+        );
+        let bad = env(&[(INTERFACES_VAR, "192.0.2.2,eth0")]).unwrap_err();
+        assert_eq!((bad.var, bad.value.as_str()), (INTERFACES_VAR, "eth0"));
         assert_eq!(
             env(&[("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")])
                 .unwrap()

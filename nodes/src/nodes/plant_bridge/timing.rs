@@ -88,9 +88,16 @@ pub struct LoopTiming {
     pub latency: Histogram,
     pub period: Histogram,
     pub jitter: Histogram,
+    /// Periods over twice the nominal one: how many, and the latest [`SLOW_KEPT`] of them as
+    /// (UNIX time at the step's start, period in µs), so a test can tell when they happened.
+    pub slow_count: u64,
+    slow: std::collections::VecDeque<(f64, f64)>,
     nominal_us: f64,
     last_start: Option<std::time::Instant>,
 }
+
+/// How many slow periods [`LoopTiming`] keeps, whatever the run's length.
+pub const SLOW_KEPT: usize = 256;
 
 impl LoopTiming {
     pub fn new(dt: f64) -> Self {
@@ -98,6 +105,8 @@ impl LoopTiming {
             latency: Histogram::new(100_000.0, 10.0),
             period: Histogram::new(100_000.0, 10.0),
             jitter: Histogram::new(100_000.0, 10.0),
+            slow_count: 0,
+            slow: std::collections::VecDeque::with_capacity(SLOW_KEPT),
             nominal_us: dt * 1e6,
             last_start: None,
         }
@@ -109,6 +118,16 @@ impl LoopTiming {
             let us = (now - prev).as_secs_f64() * 1e6;
             self.period.record(us);
             self.jitter.record((us - self.nominal_us).abs());
+            if us > 2.0 * self.nominal_us {
+                self.slow_count += 1;
+                if self.slow.len() == SLOW_KEPT {
+                    self.slow.pop_front();
+                }
+                let unix = std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0.0, |d| d.as_secs_f64());
+                self.slow.push_back((unix, us));
+            }
         }
         self.last_start = Some(now);
     }
@@ -125,6 +144,8 @@ impl LoopTiming {
             "period_us_max": self.period.max(),
             "period_jitter_us_p99": self.jitter.percentile(0.99),
             "period_jitter_us_max": self.jitter.max(),
+            "periods_over_twice_nominal": self.slow_count,
+            "slow_periods_unix_us": self.slow.iter().map(|&(t, us)| [t, us]).collect::<Vec<_>>(),
         })
     }
 }
@@ -146,5 +167,33 @@ mod tests {
         assert_eq!(h.percentile(1.0), 5000.0);
         assert_eq!(h.count(), 101);
         assert!(Histogram::new(10.0, 1.0).percentile(0.5).is_nan());
+    }
+
+    #[test]
+    fn slow_periods_are_counted_and_the_record_stays_bounded() {
+        let mut t = LoopTiming::new(0.004);
+        let t0 = std::time::Instant::now();
+        let ms = |n: u64| t0 + std::time::Duration::from_millis(n);
+        // 4 ms steps, then one of 9 ms (over twice nominal), then SLOW_KEPT + 10 of 10 ms.
+        let mut at = 0;
+        for _ in 0..10 {
+            t.step_started(ms(at));
+            at += 4;
+        }
+        at += 5;
+        t.step_started(ms(at));
+        assert_eq!(t.slow_count, 1);
+        for _ in 0..SLOW_KEPT + 10 {
+            at += 10;
+            t.step_started(ms(at));
+        }
+        assert_eq!(t.slow_count, SLOW_KEPT as u64 + 11);
+        let j = t.to_json();
+        assert_eq!(
+            j["slow_periods_unix_us"].as_array().unwrap().len(),
+            SLOW_KEPT
+        );
+        assert_eq!(j["periods_over_twice_nominal"], SLOW_KEPT as u64 + 11);
+        assert_eq!(j["slow_periods_unix_us"][SLOW_KEPT - 1][1], 10_000.0);
     }
 }
