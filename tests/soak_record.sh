@@ -40,39 +40,7 @@ stop plant_bridge; sleep 1
 stop pam_converter; stop motor_stabilizer; stop planner; sleep 2
 stop recorder
 counts=$("$PY" "$ROOT/tests/interop/bag_peer.py" soak "$W/bag")
-"$PY" - "$W" "$counts" "$requests" <<'PYEOF'
-import json, re, sys
-w, counts, requests = sys.argv[1], json.loads(sys.argv[2]), int(sys.argv[3])
-bridge = json.load(open(f"{w}/bridge.json"))
-def shutdown_count(node):
-    m = re.findall(r"published (\d+) commands, (\d+) failed", open(f"{w}/{node}.log").read())
-    return (int(m[-1][0]), int(m[-1][1])) if m else (None, None)
-published = {
-    "/pe_arm/joint_states": (bridge["joint_states_published"], bridge["publish_failures"]),
-    "/pe_arm/pam/state": (bridge["pam_states_published"], bridge["publish_failures"]),
-    "/pe_arm/pam/pressure_command": shutdown_count("pam_converter"),
-    "/pe_arm/motor/torque_command": shutdown_count("motor_stabilizer"),
-}
-bad = []
-for topic, (n, failed) in published.items():
-    c = counts.get(topic, {"count": 0, "missing_steps": None})
-    print(f"{topic}: published {n} (refused by the DDS writer, never sent: {failed}), "
-          f"in the bag {c['count']}, plant steps without a message in the bag {c.get('missing_steps')}")
-    # The recorder's job: every message that was published is in the bag.
-    if n is None or c["count"] != n:
-        bad.append(f"{topic}: {c['count']} in the bag, {n} published")
-# The states carry one message per plant step: a step missing from the bag must be one whose
-# publication was refused (counted above), never one lost on the way.
-js, pam = counts.get("/pe_arm/joint_states", {}), counts.get("/pe_arm/pam/state", {})
-refused = bridge["publish_failures"]
-if (js.get("missing_steps") or 0) + (pam.get("missing_steps") or 0) > refused:
-    bad.append(f"{js.get('missing_steps')} + {pam.get('missing_steps')} state steps missing, only {refused} publications refused")
-for topic in ("/pe_arm/planner/trajectory", "/diagnostics"):
-    print(f"{topic}: in the bag {counts.get(topic, {}).get('count', 0)}")
-print(f"swing requests executed: {requests}")
-print("soak: ok" if not bad else "soak: FAIL " + "; ".join(bad))
-sys.exit(1 if bad else 0)
-PYEOF
+"$PY" "$ROOT/tests/interop/bag_verdict.py" "$W" "$counts" "$requests"
 rc=$?
 echo "(bag and logs: $W)"
 exit $rc

@@ -327,7 +327,8 @@ def typed(ptype, text):
 def params(a):
     node, cyclone = a.node.rstrip("/"), a.mapping == "cyclone"
     out = {"node": node, "mapping": a.mapping, "names": None, "n_names": None, "got": None,
-           "types": None, "described": None, "set": [], "resends": 0, "error": None}
+           "types": None, "described": None, "mismatched": None, "set": [], "resends": 0,
+           "error": None}
     sets = []
     for kv in a.set or []:
         key, eq, value = kv.partition("=")

@@ -1,0 +1,229 @@
+#!/usr/bin/env bash
+# The suite split over two hosts, as a lab deploys it: the planner and the recorder on the
+# workstation (192.0.2.1), the controllers and the plant bridge on the robot's computer
+# (192.0.2.2), joined by a veth pair at MTU 1500 (tests/common/two_hosts.sh). The Cyclone DDS
+# peer (tests/interop/xhost_peer.py) works from either side. For MINUTES (default 10; CI runs
+# 8) the simulated arm streams at 250 Hz in real time, while this script checks:
+#   swing_across_link   a 2 Hz swing planned on the workstation, executed on the robot
+#   params_<node>       every node's parameters listed, got, typed, described and set (or the
+#                       set refused, naming the key) from the other host, with no resend:
+#                       the robot's nodes under the rmw_cyclonedds mapping
+#                       (RMW_IMPLEMENTATION=rmw_cyclonedds_cpp), the workstation's under the
+#                       Enhanced one (rmw_fastrtps_cpp), so both mappings cross the link
+#   new_clients         50 new clients in a row, each answered on its first request
+#   late_subscriber     a subscriber joining after 60 s of streaming: no publication refused,
+#                       no bridge period over twice nominal that a DDS-free loop beside it did
+#                       not see too
+#   memory              each node's RSS every 10 s; a plan from a new client every 30 s and a
+#                       new parameter client every 30 s; no node grows by more than 2 MB after
+#                       the first 5 minutes (judged only when the run is over 6 minutes)
+#   nothing_lost        the bag (recorded on the workstation) holds every message published
+#
+#   tests/cross_host.sh [MINUTES] [BIN_DIR] [PYTHON]
+# Needs root (ip netns). Runs in a private network namespace of its own; the two host
+# namespaces are removed at exit. Logs, figures and the bag stay in /tmp/pe_xhost.*.
+set -uo pipefail
+ROOT=$(cd "$(dirname "$0")/.." && pwd)
+MIN=${1:-10}
+source "$ROOT/tests/interop/common.sh"
+source "$ROOT/tests/common/two_hosts.sh"
+bins_and_python "${2:-}" "${3:-}"
+[ "$(id -u)" -eq 0 ] || { echo "error: tests/cross_host.sh needs root (ip netns)" >&2; exit 2; }
+in_loopback_netns "$0" "$MIN" "$BIN" "$PY"
+for n in planner plant_bridge pam_converter motor_stabilizer recorder pe_request; do
+  [ -x "$BIN/$n" ] || { echo "error: $BIN/$n is missing" >&2; exit 2; }
+done
+
+W=$(mktemp -d /tmp/pe_xhost.XXXXXX)
+H=pex$$
+WS=${H}_ws ROBOT=${H}_robot
+declare -A PID
+cleanup() {
+  for p in "${PID[@]}"; do kill -KILL "$p" 2>/dev/null; done
+  jobs -p | xargs -r kill -KILL 2>/dev/null
+  two_hosts_down "$H"
+}
+trap cleanup EXIT
+two_hosts_up "$H" || exit 2
+
+# Each host's DDS settings, as the README's "Two machines" section gives them.
+unset ROS_LOCALHOST_ONLY ROS_AUTOMATIC_DISCOVERY_RANGE
+export ROS_DOMAIN_ID=47 ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
+ws_env=(env PE_HYBRID_DDS_INTERFACES=$WS_ADDR RMW_IMPLEMENTATION=rmw_fastrtps_cpp)
+robot_env=(env PE_HYBRID_DDS_INTERFACES=$ROBOT_ADDR RMW_IMPLEMENTATION=rmw_cyclonedds_cpp)
+on_ws() { on_host "$WS" "${ws_env[@]}" "$@"; }
+on_robot() { on_host "$ROBOT" "${robot_env[@]}" "$@"; }
+peer_ws() { on_host "$WS" env PE_PEER_ADDRESS=$WS_ADDR PE_PEER_PEERS=$ROBOT_ADDR "$PY" "$ROOT/tests/interop/xhost_peer.py" "$@" 2>>"$W/peer.err"; }
+peer_robot() { on_host "$ROBOT" env PE_PEER_ADDRESS=$ROBOT_ADDR PE_PEER_PEERS=$WS_ADDR "$PY" "$ROOT/tests/interop/xhost_peer.py" "$@" 2>>"$W/peer.err"; }
+
+P="$ROOT/params/pe_arm.yaml"
+on_ws "$BIN/recorder" --ros-args -p "output:=$W/bag" -p progress_period:=60.0 > "$W/recorder.log" 2>&1 & PID[recorder]=$!
+sleep 3
+for n in pam_converter motor_stabilizer; do
+  on_robot "$BIN/$n" --ros-args --params-file "$P" > "$W/$n.log" 2>&1 & PID[$n]=$!
+done
+on_ws "$BIN/planner" --ros-args --params-file "$P" > "$W/planner.log" 2>&1 & PID[planner]=$!
+sleep 2
+# Four subscribers on each state topic before the first step: both controllers, the
+# planner and the recorder, two of them across the link.
+on_robot "$BIN/plant_bridge" --ros-args --params-file "$P" -p "stats_file:=$W/bridge.json" \
+  -p wait_for_subscribers:=4 > "$W/plant_bridge.log" 2>&1 & PID[plant_bridge]=$!
+bridge_started=$SECONDS
+end=$((SECONDS + MIN * 60))
+
+# --- memory: every node's RSS every 10 s ---------------------------------------------------
+(
+  while :; do
+    t=$((SECONDS - bridge_started))
+    for n in "${!PID[@]}"; do
+      rss=$(awk '/^VmRSS:/ { print $2 }' "/proc/${PID[$n]}/status" 2>/dev/null)
+      [ -n "$rss" ] && echo "$t $n $rss"
+    done
+    sleep 10
+  done
+) > "$W/rss.txt" &
+sampler=$!
+
+passed=0 failed=0
+report() { # NAME REASON DETAIL...
+  local name=$1 reason=$2; shift 2
+  if [ -z "$reason" ]; then echo "ok $name"; passed=$((passed + 1))
+  else echo "FAIL $name: $reason"; failed=$((failed + 1)); fi
+  local d; for d in "$@"; do echo "    $d"; done
+}
+verdict() { # JSON CODE: runs CODE with r = the JSON; need(cond, msg) collects failures
+  "$PY" - "$@" <<'EOF'
+import json, sys
+bad = []
+def need(cond, msg):
+    cond or bad.append(msg)
+try:
+    r = json.loads(sys.argv[1])
+except ValueError:
+    print("no JSON: %r" % sys.argv[1][-300:]); sys.exit()
+exec(sys.argv[2])
+print("; ".join(bad))
+EOF
+}
+
+# --- a 2 Hz swing across the link ------------------------------------------------------------
+sleep 5
+swing=$(on_ws "$BIN/pe_request" swing --freq 2 --json --timeout 30 2>>"$W/requests.err")
+report swing_across_link "$(verdict "$swing" '
+need(r.get("success") is True and r.get("executed") is True, "not executed: %s" % r.get("message"))
+need(r.get("samples") == 2500, "%s of 2500 samples" % r.get("samples"))
+need((r.get("rms_error") or 9) < 0.06, "RMS tracking error %s rad (0.044 on one host)" % r.get("rms_error"))')" "$swing"
+requests=1
+
+# A plan from a new client every 30 s, a new parameter client every 30 s, until the end.
+(
+  n=0
+  while ((SECONDS < end - 20)); do
+    sleep 15
+    peer_ws clients --count 1 --node /pe_arm/motor_stabilizer --service list_parameters --mapping cyclone >> "$W/param_clients.jsonl"
+    sleep 15
+    on_ws "$BIN/pe_request" swing --freq 2 --json --timeout 30 >> "$W/requests.jsonl" 2>>"$W/requests.err" && n=$((n + 1))
+    echo "$n" > "$W/requests.count"
+  done
+) &
+background=$!
+
+# --- parameters from the other host ----------------------------------------------------------
+PARAMS_OK='
+need(r.get("error") is None, "error: %s" % r.get("error"))
+n = r.get("n_names") or 0
+need(n > 0, "no names listed")
+need(r.get("got") == n and r.get("types") == n and r.get("described") == n,
+     "listed %s, got %s, typed %s, described %s" % (n, r.get("got"), r.get("types"), r.get("described")))
+need(r.get("resends") == 0, "%s requests resent (a first request lost)" % r.get("resends"))
+want_ok = sys.argv[3] == "settable"
+for s in r.get("set") or [{"name": "?", "successful": None}]:
+    if want_ok:
+        need(s.get("successful") is True and str(s.get("read_back")) == str(s.get("value")),
+             "set %s=%s: %s (read back %s)" % (s.get("name"), s.get("value"), s.get("reason"), s.get("read_back")))
+    else:
+        need(s.get("successful") is False and s.get("name") in (s.get("reason") or ""),
+             "set %s: successful=%s, reason %r does not name the key" % (s.get("name"), s.get("successful"), s.get("reason")))'
+check_params() { # SIDE NODE MAPPING settable|refused KEY=VALUE
+  local out
+  out=$("peer_$1" params --node "/pe_arm/$2" --mapping "$3" --set "$5")
+  report "params_$2" "$(verdict "$out" "$PARAMS_OK" "$4")" "$(printf '%s' "$out" | cut -c1-400)"
+}
+check_params ws plant_bridge cyclone settable lockstep_timeout=0.5
+check_params ws pam_converter cyclone settable pi.kp=0.0012
+check_params ws motor_stabilizer cyclone settable stale_periods=4
+check_params robot planner enhanced refused max_duration=25.0
+check_params robot recorder enhanced refused progress_period=30.0
+
+# --- 50 new clients in a row -----------------------------------------------------------------
+out=$(peer_ws clients --count 50 --node /pe_arm/plant_bridge --service list_parameters --mapping cyclone --timeout 5)
+report new_clients "$(verdict "$out" '
+need(r.get("answered_first") == 50, "%s of 50 first requests answered (unanswered: %s, never matched: %s)"
+     % (r.get("answered_first"), r.get("unanswered"), r.get("never_matched")))')" "$out"
+
+# --- a late subscriber, after 60 s of streaming ----------------------------------------------
+while ((SECONDS - bridge_started < 62)); do sleep 1; done
+on_host "$ROBOT" "$PY" "$ROOT/tests/interop/xhost_peer.py" host-ticker --seconds 14 > "$W/ticker.json" 2>>"$W/peer.err" &
+ticker=$!
+sleep 1
+late=$(peer_ws late-subscriber --topic /pe_arm/joint_states --seconds 10)
+wait $ticker
+echo "$late" > "$W/late.json"
+
+# --- the rest of the run, then stop: publishers first, the recorder last ----------------------
+while ((SECONDS < end)); do sleep 2; done
+kill $background 2>/dev/null; wait $background 2>/dev/null
+kill $sampler 2>/dev/null; wait $sampler 2>/dev/null
+stop() { kill -INT "${PID[$1]}"; wait "${PID[$1]}"; unset "PID[$1]"; }
+stop plant_bridge; sleep 1
+stop pam_converter; stop motor_stabilizer; stop planner; sleep 2
+stop recorder
+
+report late_subscriber "$(verdict "$late" '
+bridge = json.load(open(sys.argv[3] + "/bridge.json"))
+ticker = json.load(open(sys.argv[3] + "/ticker.json"))
+need(r.get("samples", 0) > 2000, "the late subscriber got %s samples in 10 s" % r.get("samples"))
+need(bridge["publish_failures"] == 0, "%s publications refused by the DDS writer" % bridge["publish_failures"])
+t0 = r.get("join_wall_time") or 0
+gaps = [t for t, _ in ticker.get("gaps", [])]
+slow = [(t, us) for t, us in bridge.get("slow_periods_unix_us", []) if t0 - 1 <= t <= t0 + 11]
+unexplained = [(round(t - t0, 3), round(us)) for t, us in slow if not any(abs(t - g) < 0.05 for g in gaps)]
+need(not unexplained, "bridge periods over 8 ms after the join (s after join, us) that a plain loop beside it did not see: %s" % unexplained)' "$W")" \
+  "$late" "bridge: $(python3 -c 'import json,sys; b=json.load(open(sys.argv[1])); print({k: b[k] for k in ("publish_failures","periods_over_twice_nominal","period_us_max","joint_states_published")})' "$W/bridge.json" 2>&1)" \
+  "host ticker: $(cut -c1-300 "$W/ticker.json")"
+
+mem=$("$PY" - "$W/rss.txt" "$MIN" <<'EOF'
+import json, sys
+rows = [l.split() for l in open(sys.argv[1]) if len(l.split()) == 3]
+by = {}
+for t, n, kb in rows:
+    by.setdefault(n, []).append((int(t), int(kb)))
+out = {}
+for n, s in sorted(by.items()):
+    after5 = [kb for t, kb in s if t >= 300]
+    out[n] = {"first_kB": s[0][1], "at_5min_kB": after5[0] if after5 else None, "last_kB": s[-1][1],
+              "max_kB": max(kb for _, kb in s), "growth_after_5min_kB": (s[-1][1] - after5[0]) if after5 else None}
+print(json.dumps(out))
+EOF
+)
+echo "$mem" > "$W/memory.json"
+if ((MIN > 6)); then
+  report memory "$(verdict "$mem" '
+for n, m in r.items():
+    g = m["growth_after_5min_kB"]
+    need(g is not None and g <= 2048, "%s grew %s kB after the first 5 minutes (%s -> %s kB)" % (n, g, m["at_5min_kB"], m["last_kB"]))')" "$mem"
+else
+  echo "memory (not judged: the run is not over 6 minutes): $mem"
+fi
+
+requests=$((requests + $(cat "$W/requests.count" 2>/dev/null || echo 0)))
+counts=$("$PY" "$ROOT/tests/interop/bag_peer.py" soak "$W/bag")
+if lost=$("$PY" "$ROOT/tests/interop/bag_verdict.py" "$W" "$counts" "$requests"); then
+  report nothing_lost "" "$lost"
+else
+  report nothing_lost "$(echo "$lost" | tail -1)" "$lost"
+fi
+
+echo "cross-host: $passed passed, $failed failed"
+echo "(logs, figures and bag: $W)"
+exit $((failed > 0))
