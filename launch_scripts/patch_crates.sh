@@ -79,7 +79,8 @@ for line in "${crates[@]}"; do
   file=$(find_crate_file "$name" "$version") || { fetch_crate "$name" "$version" "$sum"; file=$(find_crate_file "$name" "$version") || die "no $name-$version.crate in $cargo_home/registry/cache after fetching"; }
   got=$(sha256sum "$file" | cut -d' ' -f1)
   [ "$got" = "$sum" ] || die "$file has SHA-256 $got, the registry checksum of $name $version is $sum: refusing it"
-  tar -xzf "$file" -C "$out"
+  # -m: the files get the time of unpacking, so cargo rebuilds whatever a patch change touched
+  tar -xzmf "$file" -C "$out"
   dir="$out/$name-$version"
   [ -f "$dir/Cargo.toml" ] || die "$file did not unpack to $dir"
   n=0

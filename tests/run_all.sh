@@ -41,6 +41,11 @@ if [ -x tests/interop/run_interop.sh ]; then
   if ! isolated env PE_LIFECYCLE_NODE=bridge PE_LIFECYCLE_START=active tests/interop/run_lifecycle_interop.sh target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
   echo "== rosbag2 interoperability with rosbags (Python peer)"
   if ! isolated tests/interop/run_bag_interop.sh target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
+  # The suite over two hosts (network namespaces on a veth pair at MTU 1500): parameters,
+  # new clients, a late subscriber, memory and the bag across the link. 8 minutes, so the
+  # memory check has 3 minutes after the first 5 (the 10-minute run is by hand, see README).
+  echo "== two hosts: the suite split over a veth pair at MTU 1500 (8 minutes)"
+  if ! isolated tests/cross_host.sh 8 target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
   # The 10-minute figure is measured by hand (tests/soak_record.sh 10, see README); CI runs
   # the same check for one minute.
   echo "== nothing lost: 1 minute recorded at 250 Hz"
@@ -52,7 +57,7 @@ if [ -x tests/interop/run_interop.sh ]; then
   rm -f "$log.soak"
 fi
 # One closing line over every test binary.
-awk '/^test result:|^interop:|^lifecycle interop:|^bag interop:|^soak:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+awk '/^test result:|^interop:|^lifecycle interop:|^bag interop:|^cross-host:|^soak:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      END { printf "tests: %d passed, %d failed\n", p, f }' "$log"
 rm -f "$log"
 exit "$status"

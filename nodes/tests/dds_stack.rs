@@ -1,0 +1,373 @@
+//! Regression tests of the DDS stack's fixes (third_party/patches), each through ros2-client's
+//! public API as the nodes use it, on loopback. Each test names the patch it guards; each
+//! fails on the published crates without that patch.
+//! - rustdds 0001 (DATA_FRAG inline QoS): a service reply larger than one datagram arrives.
+//! - rustdds 0002 (a new reader's window): a reader matching after more than 8192 samples
+//!   makes no publication fail.
+//! - rustdds 0003 (topic cache depth): a keep-last-1 reader holds one sample, not 64.
+//! - ros2-client 0001 (the server waits for the client's reply reader): 50 new clients in a
+//!   row, each sending the instant `wait_for_service` returns, all get their first reply.
+//!
+//! The DDS participants stay on 127.0.0.1 (run in a network namespace with only `lo`, as
+//! tests/run_all.sh does). One test at a time: the memory test measures the whole process.
+
+use futures::StreamExt;
+use pe_hybrid_msgs::{
+    trigger_service_type, Header, JointState, Time, TriggerRequest, TriggerResponse,
+};
+use pe_hybrid_nodes::ros::env::RosEnv;
+use pe_hybrid_nodes::ros::qos;
+use ros2_client::{Context, MessageTypeName, Name, Node, NodeName, NodeOptions, ServiceMapping};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+fn context(domain: u16) -> Context {
+    RosEnv {
+        domain_id: domain,
+        localhost_only: true,
+        cyclone_services: false,
+        interfaces: vec![],
+    }
+    .context()
+    .expect("DDS participant on loopback")
+}
+
+fn node(ctx: &Context, name: &str) -> Node {
+    let mut n = ctx
+        .new_node(
+            NodeName::new("/dds_stack", name).unwrap(),
+            NodeOptions::new().enable_rosout(false),
+        )
+        .expect("node");
+    let spinner = n.spinner().expect("spinner");
+    tokio::spawn(async move {
+        let _ = spinner.spin().await;
+    });
+    n
+}
+
+fn joint_state_type() -> MessageTypeName {
+    MessageTypeName::new("sensor_msgs", "JointState")
+}
+
+fn state(i: usize, len: usize) -> JointState {
+    JointState {
+        header: Header::at(Time::from_nanos(i as i64 * 4_000_000)),
+        name: vec![format!("knee{i}")],
+        position: vec![i as f64; len],
+        velocity: vec![],
+        effort: vec![],
+    }
+}
+
+fn rss_kb() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS:"))
+                .and_then(|l| l.split_whitespace().nth(1).map(|v| v.parse().unwrap_or(0)))
+        })
+        .unwrap_or(0)
+}
+
+/// rustdds 0001: a reply of 200 KB, three loopback datagrams, reaches the client.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_service_reply_larger_than_a_datagram_arrives() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let ctx = context(81);
+    let mut server_node = node(&ctx, "server");
+    let name = Name::new("/dds_stack", "big_reply").unwrap();
+    let server = server_node
+        .create_server::<TriggerRequest, TriggerResponse>(
+            ServiceMapping::Enhanced,
+            &name,
+            &trigger_service_type(),
+            qos::services(),
+            qos::services(),
+        )
+        .unwrap();
+    let big = "x".repeat(200_000);
+    let reply = big.clone();
+    tokio::spawn(async move {
+        while let Ok((id, _)) = server.async_receive_request().await {
+            let r = TriggerResponse {
+                success: true,
+                message: reply.clone(),
+            };
+            let _ = server.async_send_response(id, r).await;
+        }
+    });
+    let cctx = context(81);
+    let mut client_node = node(&cctx, "client");
+    let client = client_node
+        .create_client::<TriggerRequest, TriggerResponse>(
+            ServiceMapping::Enhanced,
+            &name,
+            &trigger_service_type(),
+            qos::services(),
+            qos::services(),
+        )
+        .unwrap();
+    tokio::time::timeout(
+        Duration::from_secs(20),
+        client.wait_for_service(&client_node),
+    )
+    .await
+    .expect("the service is discovered");
+    // Resent on silence, so only a reply that can never arrive fails the test.
+    let mut got = None;
+    for _ in 0..5 {
+        let id = client
+            .async_send_request(TriggerRequest::default())
+            .await
+            .unwrap();
+        if let Ok(Ok(r)) =
+            tokio::time::timeout(Duration::from_secs(3), client.async_receive_response(id)).await
+        {
+            got = Some(r);
+            break;
+        }
+    }
+    let r = got.expect("a 200 KB reply within 5 requests (a fragmented reply was malformed)");
+    assert!(r.success);
+    assert_eq!(r.message.len(), big.len());
+}
+
+/// rustdds 0002: a reliable writer with more than 8192 samples behind it keeps publishing
+/// when a new reader matches.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_reader_matching_after_8192_samples_stalls_no_publication() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let ctx = context(82);
+    let mut pub_node = node(&ctx, "streamer");
+    let name = Name::new("/dds_stack", "stream").unwrap();
+    let topic = pub_node
+        .create_topic(&name, joint_state_type(), &qos::stream())
+        .unwrap();
+    let publisher = pub_node
+        .create_publisher::<JointState>(&topic, Some(qos::stream()))
+        .unwrap();
+    // A first reader that keeps up, in a participant of its own.
+    let rctx = context(82);
+    let mut first = node(&rctx, "first");
+    let rtopic = first
+        .create_topic(&name, joint_state_type(), &qos::stream())
+        .unwrap();
+    let sub = first
+        .create_subscription::<JointState>(&rtopic, Some(qos::stream()))
+        .unwrap();
+    let received = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let r2 = received.clone();
+    tokio::spawn(async move {
+        let mut s = Box::pin(sub.async_stream());
+        while let Some(x) = s.next().await {
+            if x.is_ok() {
+                r2.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            }
+        }
+    });
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    // 9000 samples, retried while the window is full: only the count matters here.
+    let mut sent = 0;
+    while sent < 9000 {
+        if publisher.publish(state(sent, 1)).is_ok() {
+            sent += 1;
+        }
+        if sent % 250 == 0 {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    }
+    let t = Instant::now();
+    while received.load(std::sync::atomic::Ordering::Relaxed) < 9000 && t.elapsed().as_secs() < 20 {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    assert!(received.load(std::sync::atomic::Ordering::Relaxed) >= 8000);
+    tokio::time::sleep(Duration::from_secs(1)).await; // everything acknowledged
+                                                      // Now stream at 1 kHz for 4 s; a new reader joins after 1 s.
+    let mut failures = 0;
+    let mut late = None;
+    let start = Instant::now();
+    let mut i = sent;
+    while start.elapsed() < Duration::from_secs(4) {
+        if late.is_none() && start.elapsed() > Duration::from_secs(1) {
+            let lctx = context(82);
+            let mut ln = node(&lctx, "late");
+            let lt = ln
+                .create_topic(&name, joint_state_type(), &qos::stream())
+                .unwrap();
+            let ls = ln
+                .create_subscription::<JointState>(&lt, Some(qos::stream()))
+                .unwrap();
+            late = Some((lctx, ln, ls));
+        }
+        if publisher.publish(state(i, 1)).is_err() {
+            failures += 1;
+        }
+        i += 1;
+        tokio::time::sleep(Duration::from_millis(1)).await;
+    }
+    let (_c, _n, ls) = late.unwrap();
+    let mut late_got = 0;
+    while let Ok(Some(_)) = ls.take() {
+        late_got += 1;
+    }
+    assert!(late_got > 0, "the late reader received nothing");
+    assert_eq!(
+        failures, 0,
+        "{failures} publications refused after a reader matched late (late reader got {late_got})"
+    );
+}
+
+/// rustdds 0003, the reader's side (a child process, so that only its memory is measured): a
+/// keep-last-1 reader that does not take keeps one 1 MB sample, not 64.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_keep_last_1_reader_holds_one_sample() {
+    if std::env::var("PE_DDS_STACK_CHILD").is_ok() {
+        return keep_last_1_reader_child().await;
+    }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    use std::io::{BufRead, Write};
+    let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "a_keep_last_1_reader_holds_one_sample",
+            "--nocapture",
+            "--include-ignored",
+        ])
+        .env("PE_DDS_STACK_CHILD", "1")
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut out = std::io::BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    while !line.starts_with("ready") {
+        line.clear();
+        assert!(out.read_line(&mut line).unwrap() > 0, "child ended early");
+    }
+    let ctx = context(83);
+    let mut n = node(&ctx, "big_writer");
+    let name = Name::new("/dds_stack", "big").unwrap();
+    let q = qos::reliable(1);
+    let topic = n.create_topic(&name, joint_state_type(), &q).unwrap();
+    let publisher = n.create_publisher::<JointState>(&topic, Some(q)).unwrap();
+    tokio::time::sleep(Duration::from_secs(2)).await; // matched
+    for i in 0..60 {
+        // 1 MB each; resent while the window is full.
+        for _ in 0..100 {
+            if publisher.publish(state(i, 131_072)).is_ok() {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        tokio::time::sleep(Duration::from_millis(30)).await;
+    }
+    tokio::time::sleep(Duration::from_secs(2)).await; // all delivered
+    let mut stdin = child.stdin.take().unwrap();
+    writeln!(stdin, "done").unwrap();
+    let mut growth = None;
+    let mut latest = None;
+    loop {
+        line.clear();
+        if out.read_line(&mut line).unwrap() == 0 {
+            break;
+        }
+        if let Some(v) = line.trim().strip_prefix("rss_growth_kb=") {
+            growth = v.parse::<i64>().ok();
+        }
+        if let Some(v) = line.trim().strip_prefix("latest=") {
+            latest = v.parse::<i64>().ok();
+        }
+    }
+    assert!(child.wait().unwrap().success());
+    let growth = growth.expect("the child reported its memory");
+    assert_eq!(latest, Some(59), "the reader's one sample is the latest");
+    assert!(
+        growth < 16 * 1024,
+        "a keep-last-1 reader grew {growth} kB holding 60 samples of 1 MB"
+    );
+}
+
+async fn keep_last_1_reader_child() {
+    let ctx = context(83);
+    let mut n = node(&ctx, "big_reader");
+    let name = Name::new("/dds_stack", "big").unwrap();
+    let q = qos::reliable(1);
+    let topic = n.create_topic(&name, joint_state_type(), &q).unwrap();
+    let sub = n
+        .create_subscription::<JointState>(&topic, Some(q))
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let before = rss_kb();
+    println!("ready");
+    let mut line = String::new();
+    tokio::task::spawn_blocking(move || std::io::stdin().read_line(&mut line))
+        .await
+        .unwrap()
+        .unwrap();
+    let growth = rss_kb() as i64 - before as i64;
+    println!("rss_growth_kb={growth}");
+    let mut latest = -1;
+    while let Ok(Some((m, _))) = sub.take() {
+        latest = m.position[0] as i64;
+    }
+    println!("latest={latest}");
+}
+
+/// ros2-client 0001: each new client's first request, sent the instant the service is
+/// discovered, is answered.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn fifty_new_clients_each_get_their_first_reply() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let ctx = context(84);
+    let mut server_node = node(&ctx, "server");
+    let name = Name::new("/dds_stack", "first_reply").unwrap();
+    let server = server_node
+        .create_server::<TriggerRequest, TriggerResponse>(
+            ServiceMapping::Enhanced,
+            &name,
+            &trigger_service_type(),
+            qos::services(),
+            qos::services(),
+        )
+        .unwrap();
+    tokio::spawn(async move {
+        while let Ok((id, _)) = server.async_receive_request().await {
+            let r = TriggerResponse {
+                success: true,
+                message: "ok".into(),
+            };
+            let _ = server.async_send_response(id, r).await;
+        }
+    });
+    let mut lost = vec![];
+    for i in 0..50 {
+        let cctx = context(84);
+        let mut cn = node(&cctx, &format!("client{i}"));
+        let client = cn
+            .create_client::<TriggerRequest, TriggerResponse>(
+                ServiceMapping::Enhanced,
+                &name,
+                &trigger_service_type(),
+                qos::services(),
+                qos::services(),
+            )
+            .unwrap();
+        tokio::time::timeout(Duration::from_secs(30), client.wait_for_service(&cn))
+            .await
+            .unwrap_or_else(|_| panic!("client {i}: the service was not discovered"));
+        let id = client
+            .async_send_request(TriggerRequest::default())
+            .await
+            .unwrap();
+        match tokio::time::timeout(Duration::from_secs(5), client.async_receive_response(id)).await
+        {
+            Ok(Ok(r)) if r.success => {}
+            _ => lost.push(i),
+        }
+    }
+    assert!(lost.is_empty(), "first requests never answered: {lost:?}");
+}
