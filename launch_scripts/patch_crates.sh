@@ -86,7 +86,7 @@ for line in "${crates[@]}"; do
   n=0
   for p in third_party/patches/"$name"/*.patch; do
     [ -f "$p" ] || continue
-    patch -d "$dir" -p1 --forward --batch --quiet <"$p" || die "$p does not apply to $name $version"
+    patch -d "$dir" -p1 --forward --batch --quiet --fuzz=0 --no-backup-if-mismatch <"$p" || die "$p does not apply to $name $version"
     n=$((n + 1))
   done
   echo "== $name $version: checksum ok, $n patch(es) applied in $dir" >&2

@@ -7,6 +7,12 @@
 #                     mapping, and its trajectory (transient local) has the reply's plan_id
 #   bad_task_then_ok  an unknown task gets success=false naming `task`; a good request after
 #                     it is still answered
+#   type_hashes       every suite topic's writer announces USER_DATA typehash=RIHS01_...; equal
+#                     to the hash rosbags computes for its type (ros2-client patch 0004)
+#   params_cyclone    the bridge's parameters listed, got, described and set under the
+#                     rmw_cyclonedds mapping, no request resent (ros2-client patch 0003)
+#   request_seq       a pe_hybrid client's Cyclone request header carries its sequence number
+#                     as rmw_cyclonedds reads it: 1, 2, 3 (ros2-client patch 0002)
 #
 #   tests/interop/run_interop.sh [BIN_DIR] [PYTHON]
 # BIN_DIR defaults to $PE_BIN_DIR, then target/release; PYTHON (with cyclonedds==11.0.1) to
@@ -118,6 +124,34 @@ need(r.get("success") is False, "unknown task: success %s (%s)" % (r.get("succes
 need("task" in (r.get("message") or ""), "message does not name task: %r" % r.get("message"))')
 r2=$(verdict "$good" "$SWING_OK")
 report bad_task_then_ok "$(join "$r1" "${r2:+then: $r2}")" "$bad" "$good"
+
+# (d) type hashes in USER_DATA
+xpeer() { (cd "$HERE" && "$PY" xhost_peer.py "$@" 2>>"$LOGS/peer.err"); }
+out=$(xpeer type-hashes --topics /pe_arm/joint_states=sensor_msgs/msg/JointState,/pe_arm/pam/state=pe_hybrid_msgs/msg/PamState,/pe_arm/planner/trajectory=pe_hybrid_msgs/msg/HybridTrajectory,/pe_arm/pam/pressure_command=pe_hybrid_msgs/msg/PressureCommand,/pe_arm/motor/torque_command=pe_hybrid_msgs/msg/MotorCommand,/diagnostics=diagnostic_msgs/msg/DiagnosticArray,/pe_arm/suite=std_msgs/msg/String)
+report type_hashes "$(verdict "$out" '
+need(not r.get("missing"), "no writer seen for %s" % r.get("missing"))
+for t, d in (r.get("topics") or {}).items():
+    need(d["announced"] == d["expected"], "%s (%s): announced %s, expected %s" % (t, d["type"], d["announced"], d["expected"]))')" "$out"
+
+# (e) the bridge's parameters under the Cyclone mapping
+out=$(xpeer params --node /pe_arm/plant_bridge --mapping cyclone --set lockstep_timeout=0.5)
+report params_cyclone "$(verdict "$out" '
+n = r.get("n_names") or 0
+need(r.get("error") is None and n > 0, "error: %s" % r.get("error"))
+need(r.get("got") == n and r.get("types") == n and r.get("described") == n, "listed %s, got %s, typed %s, described %s" % (n, r.get("got"), r.get("types"), r.get("described")))
+need(r.get("resends") == 0, "%s requests resent" % r.get("resends"))
+s = (r.get("set") or [{}])[0]
+need(s.get("successful") is True and s.get("read_back") == 0.5, "set lockstep_timeout: %s" % s)')" "$(printf '%s' "$out" | cut -c1-300)"
+
+# (f) the request sequence number, as a Cyclone DDS server reads it
+xpeer seq-server --node /xfix --count 3 --timeout 25 > "$LOGS/seq.json" & seq_pid=$!
+sleep 1
+"$BIN/pe_lifecycle" --node /xfix --timeout 10 wait active > "$LOGS/seq_client.log" 2>&1
+wait $seq_pid
+out=$(cat "$LOGS/seq.json")
+report request_seq "$(verdict "$out" '
+s = r.get("seqs") or []
+need(len(s) == 3 and s == list(range(s[0], s[0] + 3)) and 1 <= s[0] <= 10, "the server read sequence numbers %s (want 3 in a row from a small one: 1, 2, 3 or so; 2^32 and up means halves swapped)" % s)')" "$out"
 
 echo "interop: $passed passed, $failed failed"
 if ((failed == 0)); then rm -rf "$LOGS"; else echo "(node logs: $LOGS)"; fi

@@ -34,6 +34,17 @@ namespaces joined by a veth pair), built on Eclipse Cyclone DDS (Python).
       Prints {"rate_hz", "gaps": [[wall_time, gap_ms], ...]}, one entry per interval between
       two ticks longer than twice the period (wall_time: time.time() at the tick before it).
 
+  xhost_peer.py type-hashes --topics /pe_arm/joint_states=sensor_msgs/msg/JointState,... [--timeout 15]
+      Subscribes each TOPIC=TYPE until a writer matches, then compares that writer's USER_DATA
+      `typehash=RIHS01_...;` (from its discovery data) with the hash the rosbags library
+      computes for TYPE (ROS 2 Jazzy's type store; pe_hybrid_msgs types are registered from
+      msgs/msg/*.msg). Prints {"topics": {topic: {"type", "announced",
+      "expected"}}, "missing": [topics without a writer]}.
+  xhost_peer.py seq-server --node /xfix [--count 3] [--timeout 20]
+      Serves NODE/get_state (lifecycle_msgs/GetState) in the rmw_cyclonedds framing, as a
+      Cyclone DDS server reads its header: the client's sequence numbers as one int64. Answers
+      COUNT requests and prints {"seqs": [...], "client_guids": [...]}.
+
 --service (clients, rtt) is one of the node's parameter services (list_parameters,
 get_parameters, get_parameter_types, describe_parameters, set_parameters: empty requests but
 list_parameters') or a read-only lifecycle one (get_state, get_available_states,
@@ -517,6 +528,104 @@ def host_ticker(a):
     emit({"rate_hz": round(ticks / a.seconds, 2), "gaps": gaps})
 
 
+# --- type-hashes ------------------------------------------------------------------------------
+
+def _expected_hashes():
+    """Type name (pkg/msg/Name) -> RIHS01, from rosbags (Jazzy), with pe_hybrid_msgs added."""
+    from pathlib import Path
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    store = get_typestore(Stores.ROS2_JAZZY)
+    msg_dir = Path(__file__).resolve().parents[2] / "msgs" / "msg"
+    add = {}
+    for f in sorted(msg_dir.glob("*.msg")):
+        add.update(get_types_from_msg(f.read_text(), f"pe_hybrid_msgs/msg/{f.stem}"))
+    store.register(add)
+    return store
+
+
+def _probe_type(ros_type):
+    """An IDL struct with the DDS type name of `ros_type` (pkg/msg/Name) and no members that
+    matter: enough for a reader to match the topic's writers (the names must agree) and read
+    their discovery data; never used to decode a sample."""
+    from dataclasses import dataclass
+    from cyclonedds.idl import IdlStruct
+    from cyclonedds.idl.types import uint8
+    import types as _types
+    pkg, _, name = ros_type.split("/")
+    def body(ns):
+        ns["__annotations__"] = {"unused": uint8}
+        ns["unused"] = 0
+    return dataclass(_types.new_class(f"Probe_{pkg}_{name}", (IdlStruct,),
+                                      {"typename": f"{pkg}::msg::dds_::{name}_"}, body))
+
+
+def type_hashes(a):
+    """(The built-in DCPSPublication reader of cyclonedds 11's Python binding aborts in take();
+    the matched-publication data of a reader of each topic carries the same USER_DATA.)"""
+    store = _expected_hashes()
+    want = dict(t.split("=", 1) for t in a.topics.split(",") if t)
+    dp = participant()
+    best_effort = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(1))
+    readers = {t: DataReader(dp, Topic(dp, f"rt{t}", _probe_type(ty)), qos=best_effort) for t, ty in want.items()}
+    found = {}
+    t_end = time.monotonic() + a.timeout
+    while time.monotonic() < t_end and len(found) < len(want):
+        for t, rd in readers.items():
+            if t in found:
+                continue
+            for h in rd.get_matched_publications():
+                d = rd.get_matched_publication_data(h)
+                if d is None:
+                    continue
+                try:
+                    expected = store.hash_rihs01(want[t])
+                except Exception as e:  # noqa: BLE001  a type rosbags does not know
+                    expected = f"unknown to rosbags: {e}"
+                found[t] = {"type": want[t], "announced": user_data(d.qos).get("typehash"),
+                            "expected": expected}
+                break
+        time.sleep(0.05)
+    close(dp)
+    emit({"topics": found, "missing": [t for t in want if t not in found]}, 0 if len(found) == len(want) else 1)
+
+
+def user_data(entity_qos):
+    """rmw-style USER_DATA 'k=v;...' of a discovered endpoint, as a dict."""
+    try:
+        raw = entity_qos[Policy.Userdata].data.decode(errors="replace")
+    except Exception:  # noqa: BLE001  no USER_DATA
+        return {}
+    return dict(kv.split("=", 1) for kv in raw.split(";") if "=" in kv)
+
+
+# --- seq-server -------------------------------------------------------------------------------
+
+def seq_server(a):
+    Req, Resp = lifecycle_types.service_types("get_state", True)
+    from lifecycle_types import State
+    dp = participant()
+    svc = f"{a.node.rstrip('/')}/get_state"
+    ud = f"serviceid=py.{uuid.uuid4().hex[:16]};".encode()
+    rq = DataReader(dp, Topic(dp, f"rq{svc}Request", Req), qos=ros_qos(user_data=ud))
+    rr = DataWriter(dp, Topic(dp, f"rr{svc}Reply", Resp), qos=ros_qos(user_data=ud))
+    ws, cond = waitset(dp, rq)
+    seqs, guids = [], []
+    t_end = time.monotonic() + a.timeout
+    while len(seqs) < a.count and time.monotonic() < t_end:
+        ws.wait(duration(milliseconds=50))
+        for r in rq.take(N=16, condition=cond):
+            if not isinstance(r, Req):
+                continue
+            seqs.append(r.seq)
+            guids.append(r.client_guid)
+            time.sleep(0.2)  # the client's reply reader is matched by now
+            rr.write(Resp(client_guid=r.client_guid, seq=r.seq,
+                          current_state=State(id=2, label="inactive")))
+    time.sleep(0.5)
+    close(dp)
+    emit({"seqs": seqs, "client_guids": guids}, 0 if len(seqs) >= a.count else 1)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -550,8 +659,15 @@ def main():
     ht = sub.add_parser("host-ticker", help="reference: a plain 250 Hz sleep loop, no DDS")
     ht.add_argument("--seconds", type=float, default=4.0)
     ht.add_argument("--period-ms", type=float, default=4.0)
+    th = sub.add_parser("type-hashes", help="USER_DATA typehash of each topic's writers")
+    th.add_argument("--topics", default="/pe_arm/joint_states=sensor_msgs/msg/JointState")
+    th.add_argument("--timeout", type=float, default=15.0)
+    ss = sub.add_parser("seq-server", help="serve NODE/get_state, recording the request sequence numbers")
+    ss.add_argument("--node", default="/xfix")
+    ss.add_argument("--count", type=int, default=3)
+    ss.add_argument("--timeout", type=float, default=20.0)
     a = ap.parse_args()
-    {"params": params, "clients": clients, "rtt": rtt, "late-subscriber": late_subscriber,
+    {"type-hashes": type_hashes, "seq-server": seq_server, "params": params, "clients": clients, "rtt": rtt, "late-subscriber": late_subscriber,
      "host-ticker": host_ticker}[a.cmd](a)
 
 

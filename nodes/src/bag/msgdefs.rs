@@ -120,6 +120,11 @@ State start_state
 State goal_state
 ";
 
+const STRING: &str = "\
+# A string (std_msgs): the suite announces its block on `suite` as YAML text.
+string data
+";
+
 /// Every definition known here.
 pub const ALL: &[MsgDef] = &[
     MsgDef {
@@ -133,6 +138,10 @@ pub const ALL: &[MsgDef] = &[
     MsgDef {
         name: "sensor_msgs/msg/JointState",
         text: JOINT_STATE,
+    },
+    MsgDef {
+        name: "std_msgs/msg/String",
+        text: STRING,
     },
     MsgDef {
         name: "rosgraph_msgs/msg/Clock",
@@ -333,8 +342,12 @@ mod tests {
     /// Reference values from the `rosbags` library's ROS 2 Jazzy type store
     /// (`get_typestore(Stores.ROS2_JAZZY).hash_rihs01(name)`).
     #[test]
-    fn lifecycle_types_hash_as_ros2_does() {
+    fn standard_types_hash_as_ros2_does() {
         for (name, expected) in [
+            (
+                "std_msgs/msg/String",
+                "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18",
+            ),
             (
                 "lifecycle_msgs/msg/State",
                 "RIHS01_dd2d02b82f3ebc858e53c431b1e6e91f3ffc71436fc81d0715214ac6ee2107a0",

@@ -225,7 +225,7 @@ impl<P: NodeParams> RosNode<P> {
         let n = self.name(name)?;
         let topic = self
             .node
-            .create_topic(&n, M::type_name(), qos)
+            .create_topic(&n, type_name::<M>(), qos)
             .map_err(|e| format!("topic {n}: {e:?}"))?;
         Ok((topic, n))
     }
@@ -331,7 +331,13 @@ impl<P: Clone> ParamWatch<P> {
     }
 }
 
-/// The type name of `M` (for topics created by hand).
+/// The type name of `M`, with its RIHS01 type hash where the suite knows the type's
+/// definition (every type it publishes): the writers and readers then announce
+/// `typehash=RIHS01_...;` in USER_DATA, as ROS 2 Jazzy's RMWs do.
 pub fn type_name<M: pe_hybrid_msgs::RosType>() -> MessageTypeName {
-    M::type_name()
+    let plain = M::type_name();
+    match crate::bag::typehash::rihs01(&format!("{}/msg/{}", M::PACKAGE, M::NAME)) {
+        Ok(hash) => plain.clone().with_type_hash(&hash).unwrap_or(plain),
+        Err(_) => plain,
+    }
 }
