@@ -49,24 +49,24 @@ two_hosts_up "$H" || exit 2
 # Each host's DDS settings, as the README's "Two machines" section gives them.
 unset ROS_LOCALHOST_ONLY ROS_AUTOMATIC_DISCOVERY_RANGE
 export ROS_DOMAIN_ID=47 ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
-ws_env=(env PE_HYBRID_DDS_INTERFACES=$WS_ADDR RMW_IMPLEMENTATION=rmw_fastrtps_cpp)
-robot_env=(env PE_HYBRID_DDS_INTERFACES=$ROBOT_ADDR RMW_IMPLEMENTATION=rmw_cyclonedds_cpp)
-on_ws() { on_host "$WS" "${ws_env[@]}" "$@"; }
-on_robot() { on_host "$ROBOT" "${robot_env[@]}" "$@"; }
+# (Commands, not functions: `ip netns exec` and `env` exec the node, so $! is the node's pid,
+# the one to measure and to stop with SIGINT.)
+ON_WS=(ip netns exec "$WS" env PE_HYBRID_DDS_INTERFACES=$WS_ADDR RMW_IMPLEMENTATION=rmw_fastrtps_cpp)
+ON_ROBOT=(ip netns exec "$ROBOT" env PE_HYBRID_DDS_INTERFACES=$ROBOT_ADDR RMW_IMPLEMENTATION=rmw_cyclonedds_cpp)
 peer_ws() { on_host "$WS" env PE_PEER_ADDRESS=$WS_ADDR PE_PEER_PEERS=$ROBOT_ADDR "$PY" "$ROOT/tests/interop/xhost_peer.py" "$@" 2>>"$W/peer.err"; }
 peer_robot() { on_host "$ROBOT" env PE_PEER_ADDRESS=$ROBOT_ADDR PE_PEER_PEERS=$WS_ADDR "$PY" "$ROOT/tests/interop/xhost_peer.py" "$@" 2>>"$W/peer.err"; }
 
 P="$ROOT/params/pe_arm.yaml"
-on_ws "$BIN/recorder" --ros-args -p "output:=$W/bag" -p progress_period:=60.0 > "$W/recorder.log" 2>&1 & PID[recorder]=$!
+"${ON_WS[@]}" "$BIN/recorder" --ros-args -p "output:=$W/bag" -p progress_period:=60.0 > "$W/recorder.log" 2>&1 & PID[recorder]=$!
 sleep 3
 for n in pam_converter motor_stabilizer; do
-  on_robot "$BIN/$n" --ros-args --params-file "$P" > "$W/$n.log" 2>&1 & PID[$n]=$!
+  "${ON_ROBOT[@]}" "$BIN/$n" --ros-args --params-file "$P" > "$W/$n.log" 2>&1 & PID[$n]=$!
 done
-on_ws "$BIN/planner" --ros-args --params-file "$P" > "$W/planner.log" 2>&1 & PID[planner]=$!
+"${ON_WS[@]}" "$BIN/planner" --ros-args --params-file "$P" > "$W/planner.log" 2>&1 & PID[planner]=$!
 sleep 2
 # Four subscribers on each state topic before the first step: both controllers, the
 # planner and the recorder, two of them across the link.
-on_robot "$BIN/plant_bridge" --ros-args --params-file "$P" -p "stats_file:=$W/bridge.json" \
+"${ON_ROBOT[@]}" "$BIN/plant_bridge" --ros-args --params-file "$P" -p "stats_file:=$W/bridge.json" \
   -p wait_for_subscribers:=4 > "$W/plant_bridge.log" 2>&1 & PID[plant_bridge]=$!
 bridge_started=$SECONDS
 end=$((SECONDS + MIN * 60))
@@ -108,7 +108,7 @@ EOF
 
 # --- a 2 Hz swing across the link ------------------------------------------------------------
 sleep 5
-swing=$(on_ws "$BIN/pe_request" swing --freq 2 --json --timeout 30 2>>"$W/requests.err")
+swing=$("${ON_WS[@]}" "$BIN/pe_request" swing --freq 2 --json --timeout 30 2>>"$W/requests.err")
 report swing_across_link "$(verdict "$swing" '
 need(r.get("success") is True and r.get("executed") is True, "not executed: %s" % r.get("message"))
 need(r.get("samples") == 2500, "%s of 2500 samples" % r.get("samples"))
@@ -122,7 +122,7 @@ requests=1
     sleep 15
     peer_ws clients --count 1 --node /pe_arm/motor_stabilizer --service list_parameters --mapping cyclone >> "$W/param_clients.jsonl"
     sleep 15
-    on_ws "$BIN/pe_request" swing --freq 2 --json --timeout 30 >> "$W/requests.jsonl" 2>>"$W/requests.err" && n=$((n + 1))
+    "${ON_WS[@]}" "$BIN/pe_request" swing --freq 2 --json --timeout 30 >> "$W/requests.jsonl" 2>>"$W/requests.err" && n=$((n + 1))
     echo "$n" > "$W/requests.count"
   done
 ) &
@@ -174,7 +174,13 @@ echo "$late" > "$W/late.json"
 while ((SECONDS < end)); do sleep 2; done
 kill $background 2>/dev/null; wait $background 2>/dev/null
 kill $sampler 2>/dev/null; wait $sampler 2>/dev/null
-stop() { kill -INT "${PID[$1]}"; wait "${PID[$1]}"; unset "PID[$1]"; }
+stop() { # SIGINT, as Ctrl-C would; SIGKILL (said in the log) if it is still there after 10 s
+  local p=${PID[$1]} _
+  kill -INT "$p" 2>/dev/null
+  for _ in $(seq 100); do kill -0 "$p" 2>/dev/null || break; sleep 0.1; done
+  kill -0 "$p" 2>/dev/null && { echo "(node $1 ignored SIGINT for 10 s: killed)"; kill -KILL "$p"; }
+  wait "$p" 2>/dev/null; unset "PID[$1]"
+}
 stop plant_bridge; sleep 1
 stop pam_converter; stop motor_stabilizer; stop planner; sleep 2
 stop recorder

@@ -1,12 +1,16 @@
 //! Regression tests of the DDS stack's fixes (third_party/patches), each through ros2-client's
-//! public API as the nodes use it, on loopback. Each test names the patch it guards; each
-//! fails on the published crates without that patch.
+//! public API as the nodes use it, on loopback. Each test names the patch it guards.
 //! - rustdds 0001 (DATA_FRAG inline QoS): a service reply larger than one datagram arrives.
-//! - rustdds 0002 (a new reader's window): a reader matching after more than 8192 samples
-//!   makes no publication fail.
-//! - rustdds 0003 (topic cache depth): a keep-last-1 reader holds one sample, not 64.
+//!   On the published crate it never does (and a debug build's event loop panics).
+//! - rustdds 0003 (topic cache depth): a keep-last-1 reader holds one sample, not 64. On the
+//!   published crate it grew 61 MB holding 60 samples of 1 MB.
+//! - rustdds 0002 (a new reader's window): a reader matching after 10,000 samples makes no
+//!   publication fail or stall. In one process on loopback the published crate passes this
+//!   too (the late reader acknowledges within the blocking time); the stall shows across
+//!   processes and hosts (tests/cross_host.sh late_subscriber) and in the patch's unit test.
 //! - ros2-client 0001 (the server waits for the client's reply reader): 50 new clients in a
-//!   row, each sending the instant `wait_for_service` returns, all get their first reply.
+//!   row, each sending the instant `wait_for_service` returns, all get their first reply. The
+//!   deterministic check is tests/interop/run_interop.sh first_reply_late_reader.
 //!
 //! The DDS participants stay on 127.0.0.1 (run in a network namespace with only `lo`, as
 //! tests/run_all.sh does). One test at a time: the memory test measures the whole process.
@@ -20,6 +24,9 @@ use pe_hybrid_nodes::ros::qos;
 use ros2_client::{Context, MessageTypeName, Name, Node, NodeName, NodeOptions, ServiceMapping};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
+
+/// History depth of the late-reader test (rmw's default).
+const DEPTH: usize = 10;
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
@@ -145,19 +152,19 @@ async fn a_reader_matching_after_8192_samples_stalls_no_publication() {
     let mut pub_node = node(&ctx, "streamer");
     let name = Name::new("/dds_stack", "stream").unwrap();
     let topic = pub_node
-        .create_topic(&name, joint_state_type(), &qos::stream())
+        .create_topic(&name, joint_state_type(), &qos::reliable(DEPTH))
         .unwrap();
     let publisher = pub_node
-        .create_publisher::<JointState>(&topic, Some(qos::stream()))
+        .create_publisher::<JointState>(&topic, Some(qos::reliable(DEPTH)))
         .unwrap();
     // A first reader that keeps up, in a participant of its own.
     let rctx = context(82);
     let mut first = node(&rctx, "first");
     let rtopic = first
-        .create_topic(&name, joint_state_type(), &qos::stream())
+        .create_topic(&name, joint_state_type(), &qos::reliable(DEPTH))
         .unwrap();
     let sub = first
-        .create_subscription::<JointState>(&rtopic, Some(qos::stream()))
+        .create_subscription::<JointState>(&rtopic, Some(qos::reliable(DEPTH)))
         .unwrap();
     let received = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let r2 = received.clone();
@@ -170,24 +177,26 @@ async fn a_reader_matching_after_8192_samples_stalls_no_publication() {
         }
     });
     tokio::time::sleep(Duration::from_secs(2)).await;
-    // 9000 samples, retried while the window is full: only the count matters here.
+    // 10,000 samples over about 7 s, as a stream does (the writer's periodic cache cleaning
+    // runs in between); retried while the window is full: only the count matters here.
     let mut sent = 0;
-    while sent < 9000 {
+    while sent < 10_000 {
         if publisher.publish(state(sent, 1)).is_ok() {
             sent += 1;
         }
-        if sent % 250 == 0 {
-            tokio::time::sleep(Duration::from_millis(5)).await;
+        if sent % 3 == 0 {
+            tokio::time::sleep(Duration::from_millis(2)).await;
         }
     }
     let t = Instant::now();
-    while received.load(std::sync::atomic::Ordering::Relaxed) < 9000 && t.elapsed().as_secs() < 20 {
+    while received.load(std::sync::atomic::Ordering::Relaxed) < 10_000 && t.elapsed().as_secs() < 20 {
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    assert!(received.load(std::sync::atomic::Ordering::Relaxed) >= 8000);
+    assert!(received.load(std::sync::atomic::Ordering::Relaxed) >= 9000);
     tokio::time::sleep(Duration::from_secs(1)).await; // everything acknowledged
                                                       // Now stream at 1 kHz for 4 s; a new reader joins after 1 s.
     let mut failures = 0;
+    let mut slowest = Duration::ZERO;
     let mut late = None;
     let start = Instant::now();
     let mut i = sent;
@@ -196,15 +205,20 @@ async fn a_reader_matching_after_8192_samples_stalls_no_publication() {
             let lctx = context(82);
             let mut ln = node(&lctx, "late");
             let lt = ln
-                .create_topic(&name, joint_state_type(), &qos::stream())
+                .create_topic(&name, joint_state_type(), &qos::reliable(DEPTH))
                 .unwrap();
             let ls = ln
-                .create_subscription::<JointState>(&lt, Some(qos::stream()))
+                .create_subscription::<JointState>(&lt, Some(qos::reliable(DEPTH)))
                 .unwrap();
             late = Some((lctx, ln, ls));
         }
+        let t_pub = Instant::now();
         if publisher.publish(state(i, 1)).is_err() {
             failures += 1;
+        }
+        let took = t_pub.elapsed();
+        if took > slowest {
+            slowest = took;
         }
         i += 1;
         tokio::time::sleep(Duration::from_millis(1)).await;
@@ -214,6 +228,7 @@ async fn a_reader_matching_after_8192_samples_stalls_no_publication() {
     while let Ok(Some(_)) = ls.take() {
         late_got += 1;
     }
+    eprintln!("late reader: {late_got} samples; {failures} refused; slowest publication {slowest:?}");
     assert!(late_got > 0, "the late reader received nothing");
     assert_eq!(
         failures, 0,
