@@ -122,7 +122,7 @@ requests=1
     sleep 15
     peer_ws clients --count 1 --node /pe_arm/motor_stabilizer --service list_parameters --mapping cyclone >> "$W/param_clients.jsonl"
     sleep 15
-    "${ON_WS[@]}" "$BIN/pe_request" swing --freq 2 --json --timeout 30 >> "$W/requests.jsonl" 2>>"$W/requests.err" && n=$((n + 1))
+    "${ON_WS[@]}" "$BIN/pe_request" swing --freq 2 --no-settle --json --timeout 40 >> "$W/requests.jsonl" 2>>"$W/requests.err" && n=$((n + 1))
     echo "$n" > "$W/requests.count"
   done
 ) &

@@ -397,7 +397,7 @@ fn parameters_set_at_run_time_obey_the_same_rules() {
     rt.block_on(async {
         let mut rn =
             RosNode::<NoParams>::start_with("param_client", "/", &RosArgs::default()).unwrap();
-        // ros2-client serves parameters with the Enhanced mapping (rmw_fastrtps').
+        // Parameter services follow RMW_IMPLEMENTATION, as this client does (unset: Enhanced).
         let set = rn
             .client::<SetParametersRequest, SetParametersResponse>(
                 "/pe_arm/pam_converter/set_parameters",

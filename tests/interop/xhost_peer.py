@@ -40,6 +40,13 @@ namespaces joined by a veth pair), built on Eclipse Cyclone DDS (Python).
       computes for TYPE (ROS 2 Jazzy's type store; pe_hybrid_msgs types are registered from
       msgs/msg/*.msg). Prints {"topics": {topic: {"type", "announced",
       "expected"}}, "missing": [topics without a writer]}.
+  xhost_peer.py late-reply-reader --node N --service get_state [--count 10] [--delay-ms 20]
+      The race a new client can lose, made certain: COUNT times, a new participant creates only
+      its request writer, waits until it matches the server, sends one request, and only
+      DELAY ms later creates its reply reader (rmw_cyclonedds framing). A server that replies
+      before that reader is discovered loses the reply (volatile); one that waits for it, as
+      rmw_cyclonedds and rmw_fastrtps do, does not. Prints {"count", "answered", "unanswered":
+      [indices]}.
   xhost_peer.py seq-server --node /xfix [--count 3] [--timeout 20]
       Serves NODE/get_state (lifecycle_msgs/GetState) in the rmw_cyclonedds framing, as a
       Cyclone DDS server reads its header: the client's sequence numbers as one int64. Answers
@@ -598,6 +605,36 @@ def user_data(entity_qos):
     return dict(kv.split("=", 1) for kv in raw.split(";") if "=" in kv)
 
 
+# --- late-reply-reader ----------------------------------------------------------------------
+
+def late_reply_reader(a):
+    node = a.node.rstrip("/")
+    Req, Resp = service_types(a.service, True)
+    unanswered = []
+    for i in range(a.count):
+        dp = participant()
+        ud = f"clientid=py.{uuid.uuid4().hex[:16]}.{os.getpid()};".encode()
+        rq = DataWriter(dp, Topic(dp, f"rq{node}/{a.service}Request", Req), qos=ros_qos(user_data=ud))
+        t_end = time.monotonic() + 20
+        while rq.get_publication_matched_status().current_count == 0 and time.monotonic() < t_end:
+            time.sleep(0.005)
+        guid = rq.instance_handle & (2 ** 64 - 1)
+        rq.write(Req(client_guid=guid, seq=1, **default_request(a.service)))
+        time.sleep(a.delay_ms / 1000)
+        rr = DataReader(dp, Topic(dp, f"rr{node}/{a.service}Reply", Resp), qos=ros_qos(user_data=ud))
+        ws, cond = waitset(dp, rr)
+        got = False
+        t_end = time.monotonic() + a.timeout
+        while not got and time.monotonic() < t_end:
+            ws.wait(duration(milliseconds=50))
+            got = any(isinstance(r, Resp) and r.client_guid == guid for r in rr.take(N=16, condition=cond))
+        if not got:
+            unanswered.append(i)
+        close(dp)
+    emit({"count": a.count, "answered": a.count - len(unanswered), "unanswered": unanswered},
+         0 if not unanswered else 1)
+
+
 # --- seq-server -------------------------------------------------------------------------------
 
 def seq_server(a):
@@ -662,12 +699,18 @@ def main():
     th = sub.add_parser("type-hashes", help="USER_DATA typehash of each topic's writers")
     th.add_argument("--topics", default="/pe_arm/joint_states=sensor_msgs/msg/JointState")
     th.add_argument("--timeout", type=float, default=15.0)
+    lr = sub.add_parser("late-reply-reader", help="request first, reply reader DELAY ms later")
+    lr.add_argument("--node", default="/pe_arm/plant_bridge")
+    lr.add_argument("--service", choices=SERVICE_CHOICES, default="get_state")
+    lr.add_argument("--count", type=int, default=10)
+    lr.add_argument("--delay-ms", type=float, default=20.0)
+    lr.add_argument("--timeout", type=float, default=3.0, help="wait this long for each reply [s]")
     ss = sub.add_parser("seq-server", help="serve NODE/get_state, recording the request sequence numbers")
     ss.add_argument("--node", default="/xfix")
     ss.add_argument("--count", type=int, default=3)
     ss.add_argument("--timeout", type=float, default=20.0)
     a = ap.parse_args()
-    {"type-hashes": type_hashes, "seq-server": seq_server, "params": params, "clients": clients, "rtt": rtt, "late-subscriber": late_subscriber,
+    {"late-reply-reader": late_reply_reader, "type-hashes": type_hashes, "seq-server": seq_server, "params": params, "clients": clients, "rtt": rtt, "late-subscriber": late_subscriber,
      "host-ticker": host_ticker}[a.cmd](a)
 
 
