@@ -75,9 +75,9 @@ fn rtt(python: &str, service: &str) -> serde_json::Value {
         ])
         .output()
         .expect("the Cyclone peer runs");
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|_| {
-        serde_json::json!({"error": String::from_utf8_lossy(&out.stderr).to_string()})
-    })
+    serde_json::from_slice(&out.stdout).unwrap_or_else(
+        |_| serde_json::json!({"error": String::from_utf8_lossy(&out.stderr).to_string()}),
+    )
 }
 
 fn main() {

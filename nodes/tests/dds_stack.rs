@@ -22,13 +22,12 @@ use pe_hybrid_msgs::{
 use pe_hybrid_nodes::ros::env::RosEnv;
 use pe_hybrid_nodes::ros::qos;
 use ros2_client::{Context, MessageTypeName, Name, Node, NodeName, NodeOptions, ServiceMapping};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 /// History depth of the late-reader test (rmw's default).
 const DEPTH: usize = 10;
 
-static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
 fn context(domain: u16) -> Context {
     RosEnv {
@@ -83,7 +82,7 @@ fn rss_kb() -> u64 {
 /// rustdds 0001: a reply of 200 KB, three loopback datagrams, reaches the client.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_service_reply_larger_than_a_datagram_arrives() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = ONE_AT_A_TIME.lock().await;
     let ctx = context(81);
     let mut server_node = node(&ctx, "server");
     let name = Name::new("/dds_stack", "big_reply").unwrap();
@@ -147,7 +146,7 @@ async fn a_service_reply_larger_than_a_datagram_arrives() {
 /// when a new reader matches.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_reader_matching_after_8192_samples_stalls_no_publication() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = ONE_AT_A_TIME.lock().await;
     let ctx = context(82);
     let mut pub_node = node(&ctx, "streamer");
     let name = Name::new("/dds_stack", "stream").unwrap();
@@ -189,7 +188,8 @@ async fn a_reader_matching_after_8192_samples_stalls_no_publication() {
         }
     }
     let t = Instant::now();
-    while received.load(std::sync::atomic::Ordering::Relaxed) < 10_000 && t.elapsed().as_secs() < 20 {
+    while received.load(std::sync::atomic::Ordering::Relaxed) < 10_000 && t.elapsed().as_secs() < 20
+    {
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
     assert!(received.load(std::sync::atomic::Ordering::Relaxed) >= 9000);
@@ -228,7 +228,9 @@ async fn a_reader_matching_after_8192_samples_stalls_no_publication() {
     while let Ok(Some(_)) = ls.take() {
         late_got += 1;
     }
-    eprintln!("late reader: {late_got} samples; {failures} refused; slowest publication {slowest:?}");
+    eprintln!(
+        "late reader: {late_got} samples; {failures} refused; slowest publication {slowest:?}"
+    );
     assert!(late_got > 0, "the late reader received nothing");
     assert_eq!(
         failures, 0,
@@ -243,7 +245,7 @@ async fn a_keep_last_1_reader_holds_one_sample() {
     if std::env::var("PE_DDS_STACK_CHILD").is_ok() {
         return keep_last_1_reader_child().await;
     }
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = ONE_AT_A_TIME.lock().await;
     use std::io::{BufRead, Write};
     let mut child = std::process::Command::new(std::env::current_exe().unwrap())
         .args([
@@ -336,7 +338,7 @@ async fn keep_last_1_reader_child() {
 /// discovered, is answered.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn fifty_new_clients_each_get_their_first_reply() {
-    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let _one = ONE_AT_A_TIME.lock().await;
     let ctx = context(84);
     let mut server_node = node(&ctx, "server");
     let name = Name::new("/dds_stack", "first_reply").unwrap();
