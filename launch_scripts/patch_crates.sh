@@ -23,22 +23,36 @@ command -v sha256sum >/dev/null || die "sha256sum is missing (Debian package 'co
 mapfile -t crates < <(sed -e 's/#.*//' -e '/^[[:space:]]*$/d' "$list")
 ((${#crates[@]})) || die "$list names no crate"
 
-# What the result depends on: the list and every patch. Unchanged stamp, nothing to do.
+[ -f Cargo.lock ] || die "no Cargo.lock: it names the versions the patches are for"
+locked_version() { # the version Cargo.lock has for crate $1
+  awk -v n="$1" '$1 == "name" && $3 == "\"" n "\"" { getline; gsub(/"/, "", $3); print $3; exit }' Cargo.lock
+}
+# Every crate at the version the patches are for, before anything is touched.
+for line in "${crates[@]}"; do
+  read -r name version _ <<<"$line"
+  locked=$(locked_version "$name")
+  [ -n "$locked" ] || die "Cargo.lock has no package '$name'"
+  [ "$locked" = "$version" ] || die "Cargo.lock has $name $locked, but the patches in third_party/patches/$name are for $version (update $list and the patches together)"
+done
+# A .cargo/config.toml of the user's own is not ours to replace.
+marker="# Written by launch_scripts/patch_crates.sh"
+if [ -f .cargo/config.toml ] && ! grep -qF "$marker" .cargo/config.toml; then
+  die ".cargo/config.toml exists and was not written by this script: move it aside (or merge its settings into ~/.cargo/config.toml) and run again"
+fi
+
+# What the result depends on: the list, every patch, and the locked versions. Unchanged
+# stamp, nothing to do.
 shopt -s nullglob
-stamp=$(cat "$list" third_party/patches/*/*.patch | sha256sum | cut -d' ' -f1)
+stamp=$(cat "$list" third_party/patches/*/*.patch <(for l in "${crates[@]}"; do read -r n _ <<<"$l"; locked_version "$n"; done) | sha256sum | cut -d' ' -f1)
 if [ "${1:-}" != "--force" ] && [ -f "$out/.stamp" ] && [ "$(cat "$out/.stamp")" = "$stamp" ] \
   && [ -f .cargo/config.toml ]; then
   exit 0
 fi
 
-locked_version() { # the version Cargo.lock has for crate $1
-  awk -v n="$1" '$1 == "name" && $3 == "\"" n "\"" { getline; gsub(/"/, "", $3); print $3; exit }' Cargo.lock
-}
-
-find_crate_file() { # $1 name, $2 version: the cached .crate, if any
+find_crate_file() { # $1 name, $2 version, $3 sha256: the cached .crate with that checksum
   local f
   for f in "$cargo_home"/registry/cache/*/"$1-$2.crate"; do
-    [ -f "$f" ] && { echo "$f"; return 0; }
+    [ -f "$f" ] && [ "$(sha256sum "$f" | cut -d' ' -f1)" = "$3" ] && { echo "$f"; return 0; }
   done
   return 1
 }
@@ -59,29 +73,30 @@ path = "src/lib.rs"
 $1 = { version = "=$2", default-features = false }
 EOF
   echo "== fetching $1 $2 from the registry" >&2
-  (cd "$scratch" && cargo fetch -q) || die "cargo could not fetch $1 $2"
+  (cd "$scratch" && cargo fetch -q) || { rm -rf "$scratch"; die "cargo could not fetch $1 $2"; }
   local index_sum
   index_sum=$(awk -v n="$1" -v v="$2" '$1 == "name" && $3 == "\"" n "\"" { getline; if ($3 == "\"" v "\"") { getline; getline; gsub(/"/, "", $3); print $3; exit } }' "$scratch/Cargo.lock")
   rm -rf "$scratch"
   [ "$index_sum" = "$3" ] || die "the registry index gives $1 $2 the checksum '$index_sum', $list records $3"
 }
 
-rm -rf "$out"
-mkdir -p "$out"
-config="# Written by launch_scripts/patch_crates.sh: the published crates with pe_hybrid's fixes
+# Built aside, then swapped in: a failure leaves the previous tree and config as they were.
+new="$out.new"
+rm -rf "$new"
+mkdir -p "$new"
+config="$marker: the published crates with pe_hybrid's fixes
 # (third_party/patches). It takes precedence over Cargo.toml's [patch.crates-io].
 [patch.crates-io]"
 for line in "${crates[@]}"; do
   read -r name version sum <<<"$line"
-  locked=$(locked_version "$name")
-  [ -n "$locked" ] || die "Cargo.lock has no package '$name'"
-  [ "$locked" = "$version" ] || die "Cargo.lock has $name $locked, but the patches in third_party/patches/$name are for $version (update $list and the patches together)"
-  file=$(find_crate_file "$name" "$version") || { fetch_crate "$name" "$version" "$sum"; file=$(find_crate_file "$name" "$version") || die "no $name-$version.crate in $cargo_home/registry/cache after fetching"; }
-  got=$(sha256sum "$file" | cut -d' ' -f1)
-  [ "$got" = "$sum" ] || die "$file has SHA-256 $got, the registry checksum of $name $version is $sum: refusing it"
+  file=$(find_crate_file "$name" "$version" "$sum") || {
+    fetch_crate "$name" "$version" "$sum"
+    file=$(find_crate_file "$name" "$version" "$sum") \
+      || die "no $name-$version.crate with SHA-256 $sum in $cargo_home/registry/cache after fetching: refusing any other"
+  }
   # -m: the files get the time of unpacking, so cargo rebuilds whatever a patch change touched
-  tar -xzmf "$file" -C "$out"
-  dir="$out/$name-$version"
+  tar -xzmf "$file" -C "$new"
+  dir="$new/$name-$version"
   [ -f "$dir/Cargo.toml" ] || die "$file did not unpack to $dir"
   n=0
   for p in third_party/patches/"$name"/*.patch; do
@@ -89,9 +104,11 @@ for line in "${crates[@]}"; do
     patch -d "$dir" -p1 --forward --batch --quiet --fuzz=0 --no-backup-if-mismatch <"$p" || die "$p does not apply to $name $version"
     n=$((n + 1))
   done
-  echo "== $name $version: checksum ok, $n patch(es) applied in $dir" >&2
-  config+=$'\n'"$name = { path = \"$dir\" }"
+  echo "== $name $version: checksum ok, $n patch(es) applied in $out/$name-$version" >&2
+  config+=$'\n'"$name = { path = \"$out/$name-$version\" }"
 done
+echo "$stamp" >"$new/.stamp"
+rm -rf "$out"
+mv "$new" "$out"
 mkdir -p .cargo
 printf '%s\n' "$config" >.cargo/config.toml
-echo "$stamp" >"$out/.stamp"

@@ -12,7 +12,7 @@ launch:
 - arg:
     name: side
     default: "all"
-    choices: ["all", "robot", "workstation"]
+    choice: [{value: "all"}, {value: "robot"}, {value: "workstation"}]
     description: "all (one machine), robot (plant bridge, controllers, board emulator) or workstation (planner; the recorder with record:=true)"
 - arg:
     name: robot_side

@@ -11,17 +11,21 @@
 #                       (RMW_IMPLEMENTATION=rmw_cyclonedds_cpp), the workstation's under the
 #                       Enhanced one (rmw_fastrtps_cpp), so both mappings cross the link
 #   new_clients         50 new clients in a row, each answered on its first request
-#   late_subscriber     a subscriber joining after 60 s of streaming: no publication refused,
-#                       no bridge period over twice nominal that a DDS-free loop beside it did
-#                       not see too
-#   memory              each node's RSS every 10 s; a plan from a new client every 30 s and a
-#                       new parameter client every 30 s; no node grows by more than 2 MB after
-#                       the first 5 minutes (judged only when the run is over 6 minutes)
+#   late_subscriber     a subscriber joining after 62 s of streaming (15,500 samples): no
+#                       publication refused in the whole run, no step missing for it, and no
+#                       bridge period over twice nominal around the join that a DDS-free loop
+#                       beside the bridge did not see too
+#   memory              each node's RSS every 10 s; in a loop, a new parameter client, 15 s,
+#                       a plan from a new client, 15 s (one of each every 40 s or so); no
+#                       node grows by more than 2 MB after the first 5 minutes (judged only
+#                       when the run is over 6 minutes)
 #   nothing_lost        the bag (recorded on the workstation) holds every message published
 #
 #   tests/cross_host.sh [MINUTES] [BIN_DIR] [PYTHON]
-# Needs root (ip netns). Runs in a private network namespace of its own; the two host
-# namespaces are removed at exit. Logs, figures and the bag stay in /tmp/pe_xhost.*.
+# Needs real root (ip netns; a user namespace's root is not enough). Runs in a private network
+# namespace of its own; the two host namespaces are removed at exit, and every peer call is
+# bounded by `timeout`. Logs, figures and the bag stay in /tmp/pe_xhost.* (removed when
+# every check passed).
 set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 MIN=${1:-10}
@@ -29,6 +33,11 @@ source "$ROOT/tests/interop/common.sh"
 source "$ROOT/tests/common/two_hosts.sh"
 bins_and_python "${2:-}" "${3:-}"
 [ "$(id -u)" -eq 0 ] || { echo "error: tests/cross_host.sh needs root (ip netns)" >&2; exit 2; }
+# Stale test hosts of an earlier run that was killed: their nodes would still stream.
+for old in $(ip netns list 2>/dev/null | awk '/^pex[0-9]+_(ws|robot)/ { print $1 }'); do
+  pids=$(ip netns pids "$old" 2>/dev/null); [ -z "$pids" ] || kill -KILL $pids 2>/dev/null
+  ip netns del "$old" 2>/dev/null
+done
 in_loopback_netns "$0" "$MIN" "$BIN" "$PY"
 for n in planner plant_bridge pam_converter motor_stabilizer recorder pe_request; do
   [ -x "$BIN/$n" ] || { echo "error: $BIN/$n is missing" >&2; exit 2; }
@@ -53,8 +62,8 @@ export ROS_DOMAIN_ID=47 ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
 # the one to measure and to stop with SIGINT.)
 ON_WS=(ip netns exec "$WS" env PE_HYBRID_DDS_INTERFACES=$WS_ADDR RMW_IMPLEMENTATION=rmw_fastrtps_cpp)
 ON_ROBOT=(ip netns exec "$ROBOT" env PE_HYBRID_DDS_INTERFACES=$ROBOT_ADDR RMW_IMPLEMENTATION=rmw_cyclonedds_cpp)
-peer_ws() { on_host "$WS" env PE_PEER_ADDRESS=$WS_ADDR PE_PEER_PEERS=$ROBOT_ADDR "$PY" "$ROOT/tests/interop/xhost_peer.py" "$@" 2>>"$W/peer.err"; }
-peer_robot() { on_host "$ROBOT" env PE_PEER_ADDRESS=$ROBOT_ADDR PE_PEER_PEERS=$WS_ADDR "$PY" "$ROOT/tests/interop/xhost_peer.py" "$@" 2>>"$W/peer.err"; }
+peer_ws() { timeout 300 ip netns exec "$WS" env PE_PEER_ADDRESS=$WS_ADDR PE_PEER_PEERS=$ROBOT_ADDR "$PY" "$ROOT/tests/interop/xhost_peer.py" "$@" 2>>"$W/peer.err"; }
+peer_robot() { timeout 300 ip netns exec "$ROBOT" env PE_PEER_ADDRESS=$ROBOT_ADDR PE_PEER_PEERS=$WS_ADDR "$PY" "$ROOT/tests/interop/xhost_peer.py" "$@" 2>>"$W/peer.err"; }
 
 P="$ROOT/params/pe_arm.yaml"
 "${ON_WS[@]}" "$BIN/recorder" --ros-args -p "output:=$W/bag" -p progress_period:=60.0 > "$W/recorder.log" 2>&1 & PID[recorder]=$!
@@ -85,14 +94,17 @@ end=$((SECONDS + MIN * 60))
 sampler=$!
 
 passed=0 failed=0
-report() { # NAME REASON DETAIL...
+dead_nodes() { local n d=""; for n in "${!PID[@]}"; do kill -0 "${PID[$n]}" 2>/dev/null || d="${d:+$d; }node $n exited"; done; printf '%s' "$d"; }
+report() { # NAME REASON DETAIL...: while the nodes run, a dead node fails the check too
   local name=$1 reason=$2; shift 2
+  if ((${#PID[@]})); then local dead; dead=$(dead_nodes); reason=${reason:+$reason${dead:+; }}$dead; fi
   if [ -z "$reason" ]; then echo "ok $name"; passed=$((passed + 1))
   else echo "FAIL $name: $reason"; failed=$((failed + 1)); fi
   local d; for d in "$@"; do echo "    $d"; done
 }
-verdict() { # JSON CODE: runs CODE with r = the JSON; need(cond, msg) collects failures
-  "$PY" - "$@" <<'EOF'
+verdict() { # JSON CODE [ARG]: runs CODE with r = the JSON; need(cond, msg) collects failures.
+  # Prints the failures ("" when none); a check that cannot run is a failure too.
+  "$PY" - "$@" <<'EOF' || echo "verdict did not run"
 import json, sys
 bad = []
 def need(cond, msg):
@@ -101,7 +113,10 @@ try:
     r = json.loads(sys.argv[1])
 except ValueError:
     print("no JSON: %r" % sys.argv[1][-300:]); sys.exit()
-exec(sys.argv[2])
+try:
+    exec(sys.argv[2])
+except Exception as e:  # noqa: BLE001  the check itself failed: never a pass
+    bad.append("the check could not run: %s: %s" % (type(e).__name__, e))
 print("; ".join(bad))
 EOF
 }
@@ -118,11 +133,11 @@ requests=1
 # A plan from a new client every 30 s, a new parameter client every 30 s, until the end.
 (
   n=0
-  while ((SECONDS < end - 20)); do
+  while ((SECONDS < end - 60)); do
     sleep 15
     peer_ws clients --count 1 --node /pe_arm/motor_stabilizer --service list_parameters --mapping cyclone >> "$W/param_clients.jsonl"
     sleep 15
-    "${ON_WS[@]}" "$BIN/pe_request" swing --freq 2 --no-settle --json --timeout 40 >> "$W/requests.jsonl" 2>>"$W/requests.err" && n=$((n + 1))
+    timeout 60 "${ON_WS[@]}" "$BIN/pe_request" swing --freq 2 --no-settle --json --timeout 40 >> "$W/requests.jsonl" 2>>"$W/requests.err" && n=$((n + 1))
     echo "$n" > "$W/requests.count"
   done
 ) &
@@ -172,7 +187,7 @@ echo "$late" > "$W/late.json"
 
 # --- the rest of the run, then stop: publishers first, the recorder last ----------------------
 while ((SECONDS < end)); do sleep 2; done
-kill $background 2>/dev/null; wait $background 2>/dev/null
+wait $background 2>/dev/null  # it ends by itself before the end (its calls are bounded)
 kill $sampler 2>/dev/null; wait $sampler 2>/dev/null
 stop() { # SIGINT, as Ctrl-C would; SIGKILL (said in the log) if it is still there after 10 s
   local p=${PID[$1]} _
@@ -188,13 +203,20 @@ stop recorder
 report late_subscriber "$(verdict "$late" '
 bridge = json.load(open(sys.argv[3] + "/bridge.json"))
 ticker = json.load(open(sys.argv[3] + "/ticker.json"))
-need(r.get("samples", 0) > 2000, "the late subscriber got %s samples in 10 s" % r.get("samples"))
+need(r.get("samples", 0) >= 2400, "the late subscriber got %s samples in 10 s (2500 due)" % r.get("samples"))
+need(r.get("stamps_missing") == 0, "the late subscriber missed %s steps" % r.get("stamps_missing"))
 need(bridge["publish_failures"] == 0, "%s publications refused by the DDS writer" % bridge["publish_failures"])
 t0 = r.get("join_wall_time") or 0
-gaps = [t for t, _ in ticker.get("gaps", [])]
-slow = [(t, us) for t, us in bridge.get("slow_periods_unix_us", []) if t0 - 1 <= t <= t0 + 11]
-unexplained = [(round(t - t0, 3), round(us)) for t, us in slow if not any(abs(t - g) < 0.05 for g in gaps)]
-need(not unexplained, "bridge periods over 8 ms after the join (s after join, us) that a plain loop beside it did not see: %s" % unexplained)' "$W")" \
+kept = bridge.get("slow_periods_unix_us", [])
+need(bridge["periods_over_twice_nominal"] == len(kept) or (kept and kept[0][0] <= t0 - 1),
+     "the bridge kept too few slow periods to judge the join (%s, %s kept)" % (bridge["periods_over_twice_nominal"], len(kept)))
+# A slow period ends at t (its step start) and lasted us; a ticker gap starts at g and lasted
+# ms. A slow period is explained when the DDS-free loop beside the bridge stalled meanwhile.
+gaps = [(g, g + ms / 1e3) for g, ms in ticker.get("gaps", [])]
+slow = [(t - us / 1e6, t) for t, us in kept if t0 - 1 <= t <= t0 + 11]
+unexplained = [(round(b - t0, 3), round((b - a) * 1e3, 1)) for a, b in slow
+               if not any(a < g1 + 0.002 and g0 < b + 0.002 for g0, g1 in gaps)]
+need(not unexplained, "bridge periods over 8 ms after the join (s after join, ms) that a plain loop beside it did not see: %s" % unexplained)' "$W")" \
   "$late" "bridge: $(python3 -c 'import json,sys; b=json.load(open(sys.argv[1])); print({k: b[k] for k in ("publish_failures","periods_over_twice_nominal","period_us_max","joint_states_published")})' "$W/bridge.json" 2>&1)" \
   "host ticker: $(cut -c1-300 "$W/ticker.json")"
 
@@ -215,6 +237,7 @@ EOF
 echo "$mem" > "$W/memory.json"
 if ((MIN > 6)); then
   report memory "$(verdict "$mem" '
+need(len(r) == 5, "RSS of %d nodes recorded, 5 running" % len(r))
 for n, m in r.items():
     g = m["growth_after_5min_kB"]
     need(g is not None and g <= 2048, "%s grew %s kB after the first 5 minutes (%s -> %s kB)" % (n, g, m["at_5min_kB"], m["last_kB"]))')" "$mem"
@@ -227,9 +250,10 @@ counts=$("$PY" "$ROOT/tests/interop/bag_peer.py" soak "$W/bag")
 if lost=$("$PY" "$ROOT/tests/interop/bag_verdict.py" "$W" "$counts" "$requests"); then
   report nothing_lost "" "$lost"
 else
-  report nothing_lost "$(echo "$lost" | tail -1)" "$lost"
+  why=$(echo "$lost" | tail -1)
+  report nothing_lost "${why:-bag_verdict.py failed without a word}" "$lost"
 fi
 
 echo "cross-host: $passed passed, $failed failed"
-echo "(logs, figures and bag: $W)"
+if ((failed == 0)); then rm -rf "$W"; else echo "(logs, figures and bag: $W)"; fi
 exit $((failed > 0))

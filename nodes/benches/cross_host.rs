@@ -56,6 +56,23 @@ fn on_host(host: &str, exe: &str, args: &[&str], log: &Path) -> Child {
         .expect("ip netns exec runs")
 }
 
+/// The two test hosts, removed (with whatever still runs in them) when dropped, a panic
+/// included.
+struct Hosts;
+
+impl Hosts {
+    fn up() -> Option<Self> {
+        let h = Hosts;
+        hosts("two_hosts_up").then_some(h)
+    }
+}
+
+impl Drop for Hosts {
+    fn drop(&mut self) {
+        hosts("two_hosts_down");
+    }
+}
+
 fn rtt(python: &str, service: &str) -> serde_json::Value {
     let out = Command::new("ip")
         .args(["netns", "exec", &format!("{HOSTS}_ws"), "env"])
@@ -87,11 +104,10 @@ fn main() {
         .unwrap_or(20.0);
     let python = std::env::var("PYTHON")
         .unwrap_or_else(|_| root().join(".venv/bin/python").display().to_string());
-    if !hosts("two_hosts_up") {
+    let Some(test_hosts) = Hosts::up() else {
         eprintln!("cannot make the two test hosts (root and iproute2 needed)");
-        hosts("two_hosts_down");
         std::process::exit(2);
-    }
+    };
     let dir = std::env::temp_dir().join(format!("pe_hybrid_xhost_bench_{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let params = root().join("params/pe_arm.yaml").display().to_string();
@@ -132,7 +148,7 @@ fn main() {
         let _ = c.kill();
         let _ = c.wait();
     }
-    hosts("two_hosts_down");
+    drop(test_hosts);
     let v: serde_json::Value = std::fs::read_to_string(&stats)
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())

@@ -193,8 +193,8 @@ async fn a_reader_matching_after_8192_samples_stalls_no_publication() {
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
     assert!(received.load(std::sync::atomic::Ordering::Relaxed) >= 9000);
-    tokio::time::sleep(Duration::from_secs(1)).await; // everything acknowledged
-                                                      // Now stream at 1 kHz for 4 s; a new reader joins after 1 s.
+    // Everything acknowledged; then stream at 1 kHz for 4 s, a new reader joining after 1 s.
+    tokio::time::sleep(Duration::from_secs(1)).await;
     let mut failures = 0;
     let mut slowest = Duration::ZERO;
     let mut late = None;
@@ -259,9 +259,17 @@ async fn a_keep_last_1_reader_holds_one_sample() {
         .stdout(std::process::Stdio::piped())
         .spawn()
         .unwrap();
+    // Whatever happens, the child is gone after 3 minutes (a read below never blocks longer).
+    let pid = child.id() as libc::pid_t;
+    std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_secs(180));
+        // SAFETY: kill(2) on the child's pid; harmless if it has already exited.
+        unsafe { libc::kill(pid, libc::SIGKILL) };
+    });
     let mut out = std::io::BufReader::new(child.stdout.take().unwrap());
     let mut line = String::new();
-    while !line.starts_with("ready") {
+    // (libtest may print "test NAME ... " on the same line before the child's own output)
+    while !line.contains("ready") {
         line.clear();
         assert!(out.read_line(&mut line).unwrap() > 0, "child ended early");
     }
@@ -292,10 +300,10 @@ async fn a_keep_last_1_reader_holds_one_sample() {
         if out.read_line(&mut line).unwrap() == 0 {
             break;
         }
-        if let Some(v) = line.trim().strip_prefix("rss_growth_kb=") {
+        if let Some((_, v)) = line.trim().split_once("rss_growth_kb=") {
             growth = v.parse::<i64>().ok();
         }
-        if let Some(v) = line.trim().strip_prefix("latest=") {
+        if let Some((_, v)) = line.trim().split_once("latest=") {
             latest = v.parse::<i64>().ok();
         }
     }

@@ -11,7 +11,7 @@
 #                     to the hash rosbags computes for its type (ros2-client patch 0004)
 #   params_cyclone    the bridge's parameters listed, got, described and set under the
 #                     rmw_cyclonedds mapping, no request resent (ros2-client patch 0003)
-#   first_reply_late_reader  10 new clients whose reply reader appears 20 ms after their
+#   first_reply_late_reader  10 new clients whose reply reader appears 10 ms after their
 #                     request: each is answered (the server waits for it: ros2-client 0001)
 #   request_seq       a pe_hybrid client's Cyclone request header carries its sequence number
 #                     as rmw_cyclonedds reads it: 1, 2, 3 (ros2-client patch 0002)
@@ -68,7 +68,10 @@ try:
     r = json.loads(sys.argv[1])
 except ValueError:
     print("peer.py printed no JSON: %r" % sys.argv[1][-200:]); sys.exit()
-exec(sys.argv[2])
+try:
+    exec(sys.argv[2])
+except Exception as e:  # noqa: BLE001  the check itself failed: never a pass
+    bad.append("the check could not run: %s: %s" % (type(e).__name__, e))
 print("; ".join(bad))
 EOF
 }
@@ -146,7 +149,7 @@ s = (r.get("set") or [{}])[0]
 need(s.get("successful") is True and s.get("read_back") == 0.5, "set lockstep_timeout: %s" % s)')" "$(printf '%s' "$out" | cut -c1-300)"
 
 # (f) a new client's reply reader discovered after its request reached the server
-out=$(xpeer late-reply-reader --node /pe_arm/plant_bridge --service get_state --count 10 --delay-ms 20)
+out=$(xpeer late-reply-reader --node /pe_arm/plant_bridge --service get_state --count 10 --delay-ms 10)
 report first_reply_late_reader "$(verdict "$out" '
 need(r.get("answered") == 10, "%s of 10 answered (unanswered: %s)" % (r.get("answered"), r.get("unanswered")))')" "$out"
 

@@ -49,9 +49,16 @@ struct ArgDecl {
     default: Option<String>,
     #[serde(default)]
     description: Option<String>,
-    /// The values the argument may take (as `ros2 launch` checks them).
+    /// The values the argument may take, as ROS 2 launch spells them
+    /// (`choice: [{value: a}, {value: b}]`) and checks them.
     #[serde(default)]
-    choices: Option<Vec<String>>,
+    choice: Option<Vec<Choice>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Choice {
+    value: String,
 }
 
 #[derive(Debug, Deserialize)]
@@ -191,12 +198,13 @@ impl LaunchFile {
                     )
                 })?;
                 let v = substitute(&v, &args, share)?;
-                if let Some(choices) = &a.choices {
-                    if !choices.contains(&v) {
+                if let Some(choices) = &a.choice {
+                    if !choices.iter().any(|c| c.value == v) {
+                        let list: Vec<&str> = choices.iter().map(|c| c.value.as_str()).collect();
                         return Err(format!(
                             "launch argument `{}:={v}` is not one of: {}",
                             a.name,
-                            choices.join(", ")
+                            list.join(", ")
                         ));
                     }
                 }
