@@ -181,7 +181,9 @@ while ((SECONDS - bridge_started < 62)); do sleep 1; done
 on_host "$ROBOT" "$PY" "$ROOT/tests/interop/xhost_peer.py" host-ticker --seconds 14 > "$W/ticker.json" 2>>"$W/peer.err" &
 ticker=$!
 sleep 1
-late=$(peer_ws late-subscriber --topic /pe_arm/joint_states --seconds 10)
+# Depth 1000: a reader that keeps only 10 (rclpy's default) drops its own oldest samples
+# whenever this Python loop falls 40 ms behind; that is not the link losing them.
+late=$(peer_ws late-subscriber --topic /pe_arm/joint_states --seconds 10 --depth 1000)
 wait $ticker
 echo "$late" > "$W/late.json"
 
