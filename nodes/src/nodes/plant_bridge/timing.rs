@@ -97,7 +97,7 @@ pub struct LoopTiming {
 }
 
 /// How many slow periods [`LoopTiming`] keeps, whatever the run's length.
-pub const SLOW_KEPT: usize = 256;
+pub const SLOW_KEPT: usize = 4096;
 
 impl LoopTiming {
     pub fn new(dt: f64) -> Self {
