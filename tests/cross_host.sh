@@ -178,7 +178,7 @@ need(r.get("answered_first") == 50, "%s of 50 first requests answered (unanswere
 
 # --- a late subscriber, after 60 s of streaming ----------------------------------------------
 while ((SECONDS - bridge_started < 62)); do sleep 1; done
-on_host "$ROBOT" "$PY" "$ROOT/tests/interop/xhost_peer.py" host-ticker --seconds 14 > "$W/ticker.json" 2>>"$W/peer.err" &
+on_host "$ROBOT" "$PY" "$ROOT/tests/interop/xhost_peer.py" host-ticker --seconds 14 --gap-over 1.5 > "$W/ticker.json" 2>>"$W/peer.err" &
 ticker=$!
 sleep 1
 # Depth 1000: a reader that keeps only 10 (rclpy's default) drops its own oldest samples
@@ -213,7 +213,9 @@ kept = bridge.get("slow_periods_unix_us", [])
 need(bridge["periods_over_twice_nominal"] == len(kept) or (kept and kept[0][0] <= t0 - 1),
      "the bridge kept too few slow periods to judge the join (%s, %s kept)" % (bridge["periods_over_twice_nominal"], len(kept)))
 # A slow period ends at t (its step start) and lasted us; a ticker gap starts at g and lasted
-# ms. A slow period is explained when the DDS-free loop beside the bridge stalled meanwhile.
+# ms. A slow period is explained when the DDS-free loop beside the bridge stalled meanwhile
+# (its intervals over 6 ms are recorded: a host hiccup that stretches a plain loop by 2 ms is
+# what turns a 4 ms period into 8.6; a writer stall blocks 20 ms and refuses the sample).
 gaps = [(g, g + ms / 1e3) for g, ms in ticker.get("gaps", [])]
 slow = [(t - us / 1e6, t) for t, us in kept if t0 - 1 <= t <= t0 + 11]
 unexplained = [(round(b - t0, 3), round((b - a) * 1e3, 1)) for a, b in slow

@@ -32,7 +32,8 @@ namespaces joined by a veth pair), built on Eclipse Cyclone DDS (Python).
   xhost_peer.py host-ticker --seconds S [--period-ms 4]
       No DDS: a plain sleep loop at 250 Hz (a tick whose deadline has passed is skipped).
       Prints {"rate_hz", "gaps": [[wall_time, gap_ms], ...]}, one entry per interval between
-      two ticks longer than twice the period (wall_time: time.time() at the tick before it).
+      two ticks longer than --gap-over periods (default 2; wall_time: time.time() at the tick
+      before it).
 
   xhost_peer.py type-hashes --topics /pe_arm/joint_states=sensor_msgs/msg/JointState,... [--timeout 15]
       Subscribes each TOPIC=TYPE until a writer matches, then compares that writer's USER_DATA
@@ -527,7 +528,7 @@ def host_ticker(a):
         if now - t0 > a.seconds:
             break
         ticks += 1
-        if now - last > 2 * period:
+        if now - last > a.gap_over * period:
             gaps.append([round(last_wall, 4), round((now - last) * 1e3, 2)])
         last, last_wall = now, time.time()
         if now - (t0 + k * period) >= period:
@@ -696,6 +697,8 @@ def main():
     ht = sub.add_parser("host-ticker", help="reference: a plain 250 Hz sleep loop, no DDS")
     ht.add_argument("--seconds", type=float, default=4.0)
     ht.add_argument("--period-ms", type=float, default=4.0)
+    ht.add_argument("--gap-over", type=float, default=2.0,
+                    help="record intervals longer than this many periods (default 2)")
     th = sub.add_parser("type-hashes", help="USER_DATA typehash of each topic's writers")
     th.add_argument("--topics", default="/pe_arm/joint_states=sensor_msgs/msg/JointState")
     th.add_argument("--timeout", type=float, default=15.0)
