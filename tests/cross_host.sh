@@ -102,24 +102,6 @@ report() { # NAME REASON DETAIL...: while the nodes run, a dead node fails the c
   else echo "FAIL $name: $reason"; failed=$((failed + 1)); fi
   local d; for d in "$@"; do echo "    $d"; done
 }
-verdict() { # JSON CODE [ARG]: runs CODE with r = the JSON; need(cond, msg) collects failures.
-  # Prints the failures ("" when none); a check that cannot run is a failure too.
-  "$PY" - "$@" <<'EOF' || echo "verdict did not run"
-import json, sys
-bad = []
-def need(cond, msg):
-    cond or bad.append(msg)
-try:
-    r = json.loads(sys.argv[1])
-except ValueError:
-    print("no JSON: %r" % sys.argv[1][-300:]); sys.exit()
-try:
-    exec(sys.argv[2])
-except Exception as e:  # noqa: BLE001  the check itself failed: never a pass
-    bad.append("the check could not run: %s: %s" % (type(e).__name__, e))
-print("; ".join(bad))
-EOF
-}
 
 # --- a 2 Hz swing across the link ------------------------------------------------------------
 sleep 5

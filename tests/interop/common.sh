@@ -3,6 +3,10 @@
 #   bins_and_python BIN_DIR PYTHON   sets BIN and PY (absolute): BIN_DIR defaults to
 #                                    $PE_BIN_DIR, then target/release; PYTHON to $PYTHON,
 #                                    then .venv/bin/python, then python3
+#   verdict JSON CODE [ARG]          runs the Python CODE with r = the parsed JSON line (ARG in
+#                                    sys.argv[3]); need(cond, msg) records a failure; prints
+#                                    the failures, "" when none. A check that cannot run (bad
+#                                    JSON, an exception, no Python) is a failure, never a pass
 #   in_loopback_netns "$0" ARGS...   runs the calling script inside a private network
 #                                    namespace that has only `lo`, so no DDS participant it
 #                                    starts can send a packet anywhere but loopback
@@ -32,4 +36,22 @@ in_loopback_netns() {
   local ns=(unshare --net)
   [ "$(id -u)" -eq 0 ] || ns=(unshare --map-root-user --net)
   exec env PE_NETNS_ENTERED=1 "${ns[@]}" -- bash -c 'ip link set lo up && exec bash "$0" "$@"' "$@"
+}
+
+verdict() {
+  "$PY" - "$@" <<'EOF' || echo "verdict did not run"
+import json, sys
+bad = []
+def need(cond, msg):
+    cond or bad.append(msg)
+try:
+    r = json.loads(sys.argv[1])
+except ValueError:
+    print("no JSON: %r" % sys.argv[1][-300:]); sys.exit()
+try:
+    exec(sys.argv[2])
+except Exception as e:  # noqa: BLE001  the check itself failed: never a pass
+    bad.append("the check could not run: %s: %s" % (type(e).__name__, e))
+print("; ".join(bad))
+EOF
 }

@@ -56,25 +56,6 @@ sleep 2
 # --- checks ------------------------------------------------------------------------------------
 passed=0 failed=0
 peer() { (cd "$HERE" && "$PY" peer.py "$@" 2>>"$LOGS/peer.err"); }
-# verdict JSON CODE [ARG]: runs CODE with r = the parsed JSON line (ARG in sys.argv[3]);
-# need(cond, msg) records a failure; prints the failures, "" when none.
-verdict() {
-  "$PY" - "$@" <<'EOF'
-import json, sys
-bad = []
-def need(cond, msg):
-    cond or bad.append(msg)
-try:
-    r = json.loads(sys.argv[1])
-except ValueError:
-    print("peer.py printed no JSON: %r" % sys.argv[1][-200:]); sys.exit()
-try:
-    exec(sys.argv[2])
-except Exception as e:  # noqa: BLE001  the check itself failed: never a pass
-    bad.append("the check could not run: %s: %s" % (type(e).__name__, e))
-print("; ".join(bad))
-EOF
-}
 join() { local out="" x; for x in "$@"; do [ -z "$x" ] || out="${out:+$out; }$x"; done; printf '%s' "$out"; }
 dead_nodes() { local d=() n; for n in "${!PID[@]}"; do kill -0 "${PID[$n]}" 2>/dev/null || d+=("node $n exited"); done; join "${d[@]}"; }
 report() {  # report NAME REASON DETAIL...: one line of verdict, then the peer's JSON lines
