@@ -3,7 +3,7 @@
 # workstation (192.0.2.1), the controllers and the plant bridge on the robot's computer
 # (192.0.2.2), joined by a veth pair at MTU 1500 (tests/common/two_hosts.sh). The Cyclone DDS
 # peer (tests/interop/xhost_peer.py) works from either side. For MINUTES (default 10; CI runs
-# 6) the simulated arm streams at 250 Hz in real time, while this script checks:
+# 8) the simulated arm streams at 250 Hz in real time, while this script checks:
 #   swing_across_link   a 2 Hz swing planned on the workstation, executed on the robot
 #   params_<node>       every node's parameters listed, got, typed, described and set (or the
 #                       set refused, naming the key) from the other host, with no resend:

@@ -42,11 +42,10 @@ if [ -x tests/interop/run_interop.sh ]; then
   echo "== rosbag2 interoperability with rosbags (Python peer)"
   if ! isolated tests/interop/run_bag_interop.sh target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
   # The suite over two hosts (network namespaces on a veth pair at MTU 1500): parameters,
-  # new clients, a late subscriber and the bag across the link, for 6 minutes. Memory is
-  # reported, not judged, at this length: the 2 MB-after-5-minutes check is the 10-minute run
-  # by hand (README), and it is still open (issue 9: the bridge grew 2.6 MB in a CI-like run).
-  echo "== two hosts: the suite split over a veth pair at MTU 1500 (6 minutes)"
-  if ! isolated tests/cross_host.sh 6 target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
+  # new clients, a late subscriber, memory and the bag across the link. 8 minutes, so the
+  # memory and period checks are judged (3 minutes after the first 5; 10 minutes by hand).
+  echo "== two hosts: the suite split over a veth pair at MTU 1500 (8 minutes)"
+  if ! isolated tests/cross_host.sh 8 target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
   # The 10-minute figure is measured by hand (tests/soak_record.sh 10, see README); CI runs
   # the same check for one minute.
   echo "== nothing lost: 1 minute recorded at 250 Hz"
