@@ -68,6 +68,43 @@ fn state(i: usize, len: usize) -> JointState {
     }
 }
 
+/// A `std_srvs/Trigger` server on `name` answering every request with `message`.
+fn serve_trigger(n: &mut Node, name: &Name, message: String) {
+    let server = n
+        .create_server::<TriggerRequest, TriggerResponse>(
+            ServiceMapping::Enhanced,
+            name,
+            &trigger_service_type(),
+            qos::services(),
+            qos::services(),
+        )
+        .unwrap();
+    tokio::spawn(async move {
+        while let Ok((id, _)) = server.async_receive_request().await {
+            let r = TriggerResponse {
+                success: true,
+                message: message.clone(),
+            };
+            let _ = server.async_send_response(id, r).await;
+        }
+    });
+}
+
+/// A `std_srvs/Trigger` client of `name`.
+fn trigger_client(
+    n: &mut Node,
+    name: &Name,
+) -> ros2_client::Client<TriggerRequest, TriggerResponse> {
+    n.create_client::<TriggerRequest, TriggerResponse>(
+        ServiceMapping::Enhanced,
+        name,
+        &trigger_service_type(),
+        qos::services(),
+        qos::services(),
+    )
+    .unwrap()
+}
+
 fn rss_kb() -> u64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
@@ -86,37 +123,11 @@ async fn a_service_reply_larger_than_a_datagram_arrives() {
     let ctx = context(81);
     let mut server_node = node(&ctx, "server");
     let name = Name::new("/dds_stack", "big_reply").unwrap();
-    let server = server_node
-        .create_server::<TriggerRequest, TriggerResponse>(
-            ServiceMapping::Enhanced,
-            &name,
-            &trigger_service_type(),
-            qos::services(),
-            qos::services(),
-        )
-        .unwrap();
     let big = "x".repeat(200_000);
-    let reply = big.clone();
-    tokio::spawn(async move {
-        while let Ok((id, _)) = server.async_receive_request().await {
-            let r = TriggerResponse {
-                success: true,
-                message: reply.clone(),
-            };
-            let _ = server.async_send_response(id, r).await;
-        }
-    });
+    serve_trigger(&mut server_node, &name, big.clone());
     let cctx = context(81);
     let mut client_node = node(&cctx, "client");
-    let client = client_node
-        .create_client::<TriggerRequest, TriggerResponse>(
-            ServiceMapping::Enhanced,
-            &name,
-            &trigger_service_type(),
-            qos::services(),
-            qos::services(),
-        )
-        .unwrap();
+    let client = trigger_client(&mut client_node, &name);
     tokio::time::timeout(
         Duration::from_secs(20),
         client.wait_for_service(&client_node),
@@ -350,37 +361,12 @@ async fn fifty_new_clients_each_get_their_first_reply() {
     let ctx = context(84);
     let mut server_node = node(&ctx, "server");
     let name = Name::new("/dds_stack", "first_reply").unwrap();
-    let server = server_node
-        .create_server::<TriggerRequest, TriggerResponse>(
-            ServiceMapping::Enhanced,
-            &name,
-            &trigger_service_type(),
-            qos::services(),
-            qos::services(),
-        )
-        .unwrap();
-    tokio::spawn(async move {
-        while let Ok((id, _)) = server.async_receive_request().await {
-            let r = TriggerResponse {
-                success: true,
-                message: "ok".into(),
-            };
-            let _ = server.async_send_response(id, r).await;
-        }
-    });
+    serve_trigger(&mut server_node, &name, "ok".into());
     let mut lost = vec![];
     for i in 0..50 {
         let cctx = context(84);
         let mut cn = node(&cctx, &format!("client{i}"));
-        let client = cn
-            .create_client::<TriggerRequest, TriggerResponse>(
-                ServiceMapping::Enhanced,
-                &name,
-                &trigger_service_type(),
-                qos::services(),
-                qos::services(),
-            )
-            .unwrap();
+        let client = trigger_client(&mut cn, &name);
         tokio::time::timeout(Duration::from_secs(30), client.wait_for_service(&cn))
             .await
             .unwrap_or_else(|_| panic!("client {i}: the service was not discovered"));
