@@ -29,7 +29,15 @@ pub struct SuiteTopic {
     pub kind: Kind,
     /// What its publisher offers (see `ros::qos`).
     pub qos: OfferedQos,
+    /// The history a recorder keeps for it: about 40 s at its nominal rate, so a burst (after
+    /// a stall, or a `pe_bag play --fast`) is kept until taken. The DDS stack holds this many
+    /// samples of the topic once it has seen them, taken or not, so a slow topic gets a small
+    /// depth: memory that is full after a minute, not one that fills for an hour.
+    pub recorder_depth: usize,
 }
+
+/// [`SuiteTopic::recorder_depth`] of the 250 Hz streams: 40 s.
+const STREAM_RECORDER_DEPTH: usize = 10_000;
 
 const STREAM: OfferedQos = OfferedQos {
     reliable: true,
@@ -43,21 +51,25 @@ pub const SUITE_TOPICS: &[SuiteTopic] = &[
         name: JOINT_STATES,
         kind: Kind::JointState,
         qos: STREAM,
+        recorder_depth: STREAM_RECORDER_DEPTH,
     },
     SuiteTopic {
         name: PAM_STATE,
         kind: Kind::PamState,
         qos: STREAM,
+        recorder_depth: STREAM_RECORDER_DEPTH,
     },
     SuiteTopic {
         name: PRESSURE_COMMAND,
         kind: Kind::PressureCommand,
         qos: STREAM,
+        recorder_depth: STREAM_RECORDER_DEPTH,
     },
     SuiteTopic {
         name: MOTOR_COMMAND,
         kind: Kind::MotorCommand,
         qos: STREAM,
+        recorder_depth: STREAM_RECORDER_DEPTH,
     },
     SuiteTopic {
         name: PLANNER_TRAJECTORY,
@@ -67,6 +79,7 @@ pub const SUITE_TOPICS: &[SuiteTopic] = &[
             transient_local: true,
             depth: 1,
         },
+        recorder_depth: 1,
     },
     SuiteTopic {
         name: "/diagnostics",
@@ -76,6 +89,8 @@ pub const SUITE_TOPICS: &[SuiteTopic] = &[
             transient_local: false,
             depth: 10,
         },
+        // Every node reports about 1-2 times a second, some 10 a second together: 100 s.
+        recorder_depth: 1_000,
     },
     SuiteTopic {
         name: "/clock",
@@ -85,5 +100,6 @@ pub const SUITE_TOPICS: &[SuiteTopic] = &[
             transient_local: false,
             depth: 1,
         },
+        recorder_depth: STREAM_RECORDER_DEPTH,
     },
 ];

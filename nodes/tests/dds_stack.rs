@@ -8,6 +8,9 @@
 //!   publication fail or stall. In one process on loopback the published crate passes this
 //!   too (the late reader acknowledges within the blocking time); the stall shows across
 //!   processes and hosts (tests/cross_host.sh late_subscriber) and in the patch's unit test.
+//! - rustdds 0007 (topic records of departed endpoints): a server that 12 clients came to and
+//!   left knows no more topic records than before the first came. On the published crate it
+//!   keeps each client's records for as long as it runs.
 //! - ros2-client 0001 (the server waits for the client's reply reader): 50 new clients in a
 //!   row, each sending the instant `wait_for_service` returns, all get their first reply. The
 //!   deterministic check is tests/interop/run_interop.sh first_reply_late_reader.
@@ -381,4 +384,56 @@ async fn fifty_new_clients_each_get_their_first_reply() {
         }
     }
     assert!(lost.is_empty(), "first requests never answered: {lost:?}");
+}
+
+/// rustdds 0007: the topic records of clients that came and went are forgotten.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn clients_that_leave_leave_no_topic_records() {
+    let _one = ONE_AT_A_TIME.lock().await;
+    let ctx = context(85);
+    let mut server_node = node(&ctx, "server");
+    let name = Name::new("/dds_stack", "records").unwrap();
+    serve_trigger(&mut server_node, &name, "ok".into());
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let before = ctx.discovered_topics_raw().len();
+    for i in 0..12 {
+        {
+            let cctx = context(85);
+            let mut cn = node(&cctx, &format!("client{i}"));
+            let client = trigger_client(&mut cn, &name);
+            tokio::time::timeout(Duration::from_secs(30), client.wait_for_service(&cn))
+                .await
+                .unwrap_or_else(|_| panic!("client {i}: the service was not discovered"));
+            let mut answered = false;
+            for _ in 0..5 {
+                let id = client
+                    .async_send_request(TriggerRequest::default())
+                    .await
+                    .unwrap();
+                let reply = client.async_receive_response(id);
+                if let Ok(Ok(_)) = tokio::time::timeout(Duration::from_secs(3), reply).await {
+                    answered = true;
+                    break;
+                }
+            }
+            assert!(answered, "client {i} got no reply");
+            let with_client = ctx.discovered_topics_raw().len();
+            assert!(
+                with_client > before,
+                "the server knows no topic record of client {i} ({with_client}, {before} before)"
+            );
+        } // the client's participant disposes of itself
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            let now = ctx.discovered_topics_raw().len();
+            if now <= before {
+                break;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "10 s after client {i} left, the server still knows {now} topic records ({before} before any client came)"
+            );
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
 }

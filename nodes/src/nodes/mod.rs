@@ -15,6 +15,10 @@ where
     F: FnOnce() -> Fut,
     Fut: std::future::Future<Output = Result<(), NodeError>>,
 {
+    // Before any thread starts: large blocks go back to the system when freed.
+    if let Err(e) = crate::ros::heap::return_large_blocks() {
+        eprintln!("warning: {e}");
+    }
     // One thread: a node's work is a short reaction per message, and on a small machine the
     // hand-offs between worker threads cost more latency than they save (the planner's solver
     // runs on the blocking pool).

@@ -108,10 +108,6 @@ impl RecorderParams {
     }
 }
 
-/// History of the recorder's readers (keep last): 40 s of a 250 Hz topic, so a burst (after a
-/// stall, or a `pe_bag play --fast`) is kept until taken, never overwritten.
-const READER_DEPTH: usize = 10_000;
-
 /// What the subscriptions yield: a message ready for the bag, or a sample that did not
 /// decode (counted and reported, not dropped silently).
 enum Taken {
@@ -158,7 +154,7 @@ macro_rules! any_sub {
 
         impl AnySub {
             fn new(ros: &mut RosNode<RecorderParams>, t: &SuiteTopic) -> Result<Self, String> {
-                let q = if t.qos.transient_local { qos::latched() } else { qos::reliable(READER_DEPTH) };
+                let q = if t.qos.transient_local { qos::latched() } else { qos::reliable(t.recorder_depth) };
                 Ok(match t.kind {
                     $(Kind::$t => AnySub::$t(ros.subscription(t.name, q)?)),*
                 })

@@ -5,6 +5,7 @@
 pub mod args;
 pub mod diagnostics;
 pub mod env;
+pub mod heap;
 pub mod lifecycle;
 pub mod names;
 pub mod params;
