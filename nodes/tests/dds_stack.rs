@@ -108,6 +108,44 @@ fn trigger_client(
     .unwrap()
 }
 
+/// A new participant with a `std_srvs/Trigger` client of `name` that has discovered the
+/// service (the participant and node are returned: dropping them ends the client).
+async fn new_trigger_client(
+    domain: u16,
+    i: usize,
+    name: &Name,
+) -> (
+    Context,
+    Node,
+    ros2_client::Client<TriggerRequest, TriggerResponse>,
+) {
+    let cctx = context(domain);
+    let mut cn = node(&cctx, &format!("client{i}"));
+    let client = trigger_client(&mut cn, name);
+    tokio::time::timeout(Duration::from_secs(30), client.wait_for_service(&cn))
+        .await
+        .unwrap_or_else(|_| panic!("client {i}: the service was not discovered"));
+    (cctx, cn, client)
+}
+
+/// Up to `tries` requests, each given `wait` for its reply: the first reply.
+async fn call_trigger(
+    client: &ros2_client::Client<TriggerRequest, TriggerResponse>,
+    tries: usize,
+    wait: Duration,
+) -> Option<TriggerResponse> {
+    for _ in 0..tries {
+        let id = client
+            .async_send_request(TriggerRequest::default())
+            .await
+            .unwrap();
+        if let Ok(Ok(r)) = tokio::time::timeout(wait, client.async_receive_response(id)).await {
+            return Some(r);
+        }
+    }
+    None
+}
+
 fn rss_kb() -> u64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
@@ -128,29 +166,9 @@ async fn a_service_reply_larger_than_a_datagram_arrives() {
     let name = Name::new("/dds_stack", "big_reply").unwrap();
     let big = "x".repeat(200_000);
     serve_trigger(&mut server_node, &name, big.clone());
-    let cctx = context(81);
-    let mut client_node = node(&cctx, "client");
-    let client = trigger_client(&mut client_node, &name);
-    tokio::time::timeout(
-        Duration::from_secs(20),
-        client.wait_for_service(&client_node),
-    )
-    .await
-    .expect("the service is discovered");
+    let (_cctx, _cn, client) = new_trigger_client(81, 0, &name).await;
     // Resent on silence, so only a reply that can never arrive fails the test.
-    let mut got = None;
-    for _ in 0..5 {
-        let id = client
-            .async_send_request(TriggerRequest::default())
-            .await
-            .unwrap();
-        if let Ok(Ok(r)) =
-            tokio::time::timeout(Duration::from_secs(3), client.async_receive_response(id)).await
-        {
-            got = Some(r);
-            break;
-        }
-    }
+    let got = call_trigger(&client, 5, Duration::from_secs(3)).await;
     let r = got.expect("a 200 KB reply within 5 requests (a fragmented reply was malformed)");
     assert!(r.success);
     assert_eq!(r.message.len(), big.len());
@@ -367,19 +385,9 @@ async fn fifty_new_clients_each_get_their_first_reply() {
     serve_trigger(&mut server_node, &name, "ok".into());
     let mut lost = vec![];
     for i in 0..50 {
-        let cctx = context(84);
-        let mut cn = node(&cctx, &format!("client{i}"));
-        let client = trigger_client(&mut cn, &name);
-        tokio::time::timeout(Duration::from_secs(30), client.wait_for_service(&cn))
-            .await
-            .unwrap_or_else(|_| panic!("client {i}: the service was not discovered"));
-        let id = client
-            .async_send_request(TriggerRequest::default())
-            .await
-            .unwrap();
-        match tokio::time::timeout(Duration::from_secs(5), client.async_receive_response(id)).await
-        {
-            Ok(Ok(r)) if r.success => {}
+        let (_cctx, _cn, client) = new_trigger_client(84, i, &name).await;
+        match call_trigger(&client, 1, Duration::from_secs(5)).await {
+            Some(r) if r.success => {}
             _ => lost.push(i),
         }
     }
@@ -398,25 +406,9 @@ async fn clients_that_leave_leave_no_topic_records() {
     let before = ctx.discovered_topics_raw().len();
     for i in 0..12 {
         {
-            let cctx = context(85);
-            let mut cn = node(&cctx, &format!("client{i}"));
-            let client = trigger_client(&mut cn, &name);
-            tokio::time::timeout(Duration::from_secs(30), client.wait_for_service(&cn))
-                .await
-                .unwrap_or_else(|_| panic!("client {i}: the service was not discovered"));
-            let mut answered = false;
-            for _ in 0..5 {
-                let id = client
-                    .async_send_request(TriggerRequest::default())
-                    .await
-                    .unwrap();
-                let reply = client.async_receive_response(id);
-                if let Ok(Ok(_)) = tokio::time::timeout(Duration::from_secs(3), reply).await {
-                    answered = true;
-                    break;
-                }
-            }
-            assert!(answered, "client {i} got no reply");
+            let (_cctx, _cn, client) = new_trigger_client(85, i, &name).await;
+            let reply = call_trigger(&client, 5, Duration::from_secs(3)).await;
+            assert!(reply.is_some(), "client {i} got no reply");
             let with_client = ctx.discovered_topics_raw().len();
             assert!(
                 with_client > before,

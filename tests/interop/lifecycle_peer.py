@@ -40,30 +40,18 @@ and talks to 127.0.0.1 only (unicast discovery, no multicast), as peer.py.
 """
 import argparse
 import json
-import os
-import socket
 import sys
 import time
-import uuid
 
-# --- loopback-only guard and Cyclone configuration (before any DDS entity exists) ---------
-if sorted(n for _, n in socket.if_nameindex()) != ["lo"]:  # the netns's view, unlike /sys
-    sys.exit("lifecycle_peer.py: refusing to run outside a network namespace with only lo "
-             "(use: unshare -n bash -c 'ip link set lo up; ...')")
-os.environ.setdefault("CYCLONEDDS_URI", """<CycloneDDS><Domain id="any">
-  <General><Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces>
-    <AllowMulticast>false</AllowMulticast></General>
-  <Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>20</MaxAutoParticipantIndex>
-    <Peers><Peer address="127.0.0.1"/></Peers></Discovery>
-</Domain></CycloneDDS>""")
+import lo_only  # noqa: E402
+lo_only.enter("lifecycle_peer.py")  # before anything imports cyclonedds
 
-from cyclonedds.pub import DataWriter  # noqa: E402
 from cyclonedds.sub import DataReader  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
 from cyclonedds.util import duration  # noqa: E402
 
+from cyclone_wire import ServiceClient, participant, ros_qos, waitset  # noqa: E402
 from lifecycle_types import Transition, TransitionEvent, service_types  # noqa: E402
-from peer import participant, ros_qos, service_ready, waitset  # noqa: E402  (peer.py's guard ran)
 
 # rcl_lifecycle's default state machine: the states in registration order, and per primary
 # state its transitions (id, label, start, goal) in order.
@@ -88,45 +76,9 @@ SERVICE_NAMES = ["change_state", "get_state", "get_available_states", "get_avail
                  "get_transition_graph", "clear_fault"]
 
 
-class Service:
-    """A client of one of the node's services, with rmw_cyclonedds' endpoints."""
-
-    def __init__(self, dp, node, name, cyclone):
-        self.name, self.cyclone = name, cyclone
-        self.Req, self.Resp = service_types(name, cyclone)
-        ud = f"clientid=py.{uuid.uuid4().hex[:16]}.{os.getpid()};".encode()
-        self.rq = DataWriter(dp, Topic(dp, f"rq{node}/{name}Request", self.Req), qos=ros_qos(user_data=ud))
-        self.rr = DataReader(dp, Topic(dp, f"rr{node}/{name}Reply", self.Resp), qos=ros_qos(user_data=ud))
-        self.guid = self.rq.instance_handle & (2 ** 64 - 1)  # what rmw_cyclonedds puts in the header
-        self.ws, self.cond = waitset(dp, self.rr)
-        self.seq = 0
-        self.sent = 0
-
-    def ready(self):
-        return service_ready(self.rq, self.rr)
-
-    def call(self, timeout, retry=None, **fields):
-        """The reply, or None. With `retry`, the request is resent after that many seconds of
-        silence (only for calls that may be repeated); an earlier attempt's reply counts."""
-        self.rr.take(N=64, condition=self.cond)  # no stale reply answers this call
-        seqs, t_sent, t_end = set(), -1e9, time.monotonic() + timeout
-        while time.monotonic() < t_end:
-            now = time.monotonic()
-            if not seqs or (retry is not None and now - t_sent >= retry):
-                self.seq += 1
-                head = dict(client_guid=self.guid, seq=self.seq) if self.cyclone else {}
-                self.rq.write(self.Req(**head, **fields))
-                seqs.add(self.seq)
-                self.sent += 1
-                t_sent = now
-            self.ws.wait(duration(milliseconds=50))
-            for s in self.rr.take(N=16, condition=self.cond):
-                if not isinstance(s, self.Resp):
-                    continue
-                # rmw filters replies on the header; with no header we are the only client
-                if not self.cyclone or (s.client_guid == self.guid and s.seq in seqs):
-                    return s
-        return None
+def Service(dp, node, name, cyclone):
+    """A client of one of the node's lifecycle services."""
+    return ServiceClient(dp, node, name, *service_types(name, cyclone), cyclone)
 
 
 def describe(ds):
@@ -187,7 +139,7 @@ def main():
         time.sleep(0.05)
 
     def query(name, **fields):
-        r = srv[name].call(a.timeout, retry=2.0, **fields)
+        r, _ = srv[name].call(a.timeout, retry=2.0, **fields)
         if r is None:
             out["error"] = f"no reply from {node}/{name} within {a.timeout} s"
             finish(1)
@@ -262,7 +214,7 @@ def main():
             tid, label = 0, step
         rec = {"transition": step, "id": tid, "label": label}
         out["steps"].append(rec)
-        r = srv["change_state"].call(a.timeout, transition=Transition(tid, label))  # sent once
+        r, _ = srv["change_state"].call(a.timeout, transition=Transition(tid, label))  # sent once
         now = state()
         rec["state_after"] = list(now)
         # ros2-client can lose a reply (README, known limits); the state tells what happened

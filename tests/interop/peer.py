@@ -16,71 +16,25 @@ judges the content). Domain: ROS_DOMAIN_ID. Runs only inside a network namespace
 interface but lo, and talks to 127.0.0.1 only (unicast discovery, no multicast).
 """
 import argparse
-import json
 import math
 import os
-import socket
-import sys
 import time
 import uuid
 
-# --- loopback-only guard and Cyclone configuration (before any DDS entity exists) ---------
-if sorted(n for _, n in socket.if_nameindex()) != ["lo"]:  # the netns's view, unlike /sys
-    sys.exit("peer.py: refusing to run outside a network namespace with only lo "
-             "(use: unshare -n bash -c 'ip link set lo up; ...')")
-os.environ.setdefault("CYCLONEDDS_URI", """<CycloneDDS><Domain id="any">
-  <General><Interfaces><NetworkInterface address="127.0.0.1"/></Interfaces>
-    <AllowMulticast>false</AllowMulticast></General>
-  <Discovery><ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>20</MaxAutoParticipantIndex>
-    <Peers><Peer address="127.0.0.1"/></Peers></Discovery>
-</Domain></CycloneDDS>""")
+import lo_only  # noqa: E402
+lo_only.enter("peer.py")  # before anything imports cyclonedds
 
 from cyclonedds._clayer import ddspy_take  # noqa: E402  raw CDR, so we decode (and count) ourselves
-from cyclonedds.core import InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState, WaitSet  # noqa: E402
-from cyclonedds.domain import DomainParticipant  # noqa: E402
 from cyclonedds.pub import DataWriter  # noqa: E402
 from cyclonedds.sub import DataReader  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
 from cyclonedds.util import duration  # noqa: E402
 
+from cyclone_wire import emit, missing_steps, participant, ros_qos, service_ready, tick, waitset  # noqa: E402
 from ros2_types import HybridTrajectory, JointState, PlanTrajectoryRequest, PlanTrajectoryResponse  # noqa: E402
 
 NS = "/pe_arm"
-ANY = SampleState.NotRead | ViewState.Any | InstanceState.Any
 
-
-def ros_qos(transient_local=False, depth=10, user_data=b""):
-    """What rmw_cyclonedds_cpp makes of a reliable ROS QoS profile (XCDR1 pinned)."""
-    pol = [Policy.Reliability.Reliable(duration(milliseconds=100)),
-           Policy.Durability.TransientLocal if transient_local else Policy.Durability.Volatile,
-           Policy.History.KeepLast(depth),
-           Policy.DataRepresentation(use_cdrv0_representation=True)]
-    if transient_local:
-        pol.append(Policy.DurabilityService(cleanup_delay=0, history=Policy.History.KeepLast(depth),
-                                            max_samples=-1, max_instances=-1,
-                                            max_samples_per_instance=-1))
-    if user_data:
-        pol.append(Policy.Userdata(user_data))
-    return Qos(*pol)
-
-
-def participant():
-    return DomainParticipant(int(os.environ.get("ROS_DOMAIN_ID") or 0))
-
-
-def waitset(dp, reader):
-    cond = ReadCondition(reader, ANY)
-    ws = WaitSet(dp)
-    ws.attach(cond)
-    return ws, cond
-
-
-def emit(obj, code=0):
-    print(json.dumps(obj), flush=True)
-    sys.exit(code)
-
-
-# --- joint-states ---------------------------------------------------------------------------
 
 def joint_states(a):
     dp = participant()
@@ -133,54 +87,15 @@ def joint_states(a):
           "missing_steps": missing_steps(stamps, 4_000_000)})
 
 
-def missing_steps(stamps, period_ns):
-    steps = sorted({round(s / period_ns) for s in stamps})
-    return steps[-1] - steps[0] + 1 - len(steps) if steps else 0
-
-
 # --- host-ticker ----------------------------------------------------------------------------
 
 def host_ticker(a):
-    """No DDS: a plain 250 Hz loop with tokio's MissedTickBehavior::Skip rule (a tick whose
-    deadline has passed is dropped). Run next to joint-states, it shows what rate this host's
-    scheduling allows at all, which tells a slow node from a stalling machine."""
-    period, t0, k, ticks, stalls = 1.0 / a.rate, time.monotonic(), 0, 0, 0
-    while True:
-        k += 1
-        time.sleep(max(0.0, t0 + k * period - time.monotonic()))
-        now = time.monotonic()
-        if now - t0 > a.seconds:
-            break
-        ticks += 1
-        late = now - (t0 + k * period)
-        stalls += late > 0.02
-        if late >= period:
-            k = int((now - t0) / period)  # skip to the next tick still ahead
-    emit({"rate_hz": round(ticks / a.seconds, 2), "stalls_over_20ms": stalls})
+    """No DDS: a plain 250 Hz loop beside joint-states (cyclone_wire.tick)."""
+    t = tick(a.seconds, 1.0 / a.rate)
+    emit({"rate_hz": t["rate_hz"], "stalls_over_20ms": t["stalls_over_20ms"]})
 
 
 # --- plan -----------------------------------------------------------------------------------
-
-def user_data(entity_qos):
-    """rmw-style USER_DATA 'k=v;...' of a discovered endpoint, as a dict."""
-    try:
-        raw = entity_qos[Policy.Userdata].data.decode(errors="replace")
-    except Exception:  # noqa: BLE001  no USER_DATA
-        return {}
-    return dict(kv.split("=", 1) for kv in raw.split(";") if "=" in kv)
-
-
-def service_ready(rq_writer, rr_reader):
-    """rmw_cyclonedds' rule: a matched request reader and reply writer; if the service
-    endpoints carry serviceid=, they must carry the same one."""
-    subs = [rq_writer.get_matched_subscription_data(h) for h in rq_writer.get_matched_subscriptions()]
-    pubs = [rr_reader.get_matched_publication_data(h) for h in rr_reader.get_matched_publications()]
-    subs, pubs = [d for d in subs if d], [d for d in pubs if d]
-    if not subs or not pubs:
-        return False
-    ids = {user_data(d.qos).get("serviceid") for d in subs}
-    return any(user_data(d.qos).get("serviceid") in ids for d in pubs)
-
 
 def plan(a):
     dp = participant()

@@ -19,7 +19,7 @@ namespaces joined by a veth pair), built on Eclipse Cyclone DDS (Python).
       --timeout for the reply and deletes the participant: is a server's first reply to each
       new client delivered? Prints {"count", "answered_first", "unanswered": [indices],
       "never_matched": [indices], "never_matched_endpoints": [[index, "request_writer" |
-      "reply_reader" | "both"], ...], "rtt_ms_p50", "rtt_ms_p99", "match_s_p50"}.
+      "reply_reader" | "both"], ...], "rtt_ms_p50", "rtt_ms_p99", "rtt_ms_max", "match_s_p50"}.
   xhost_peer.py rtt --node N --service list_parameters --mapping M [--count 500]
       One participant; after one untimed warm-up call, COUNT sequential calls, each sent once.
       Prints {"count", "rtt_us_p50", "rtt_us_p99", "rtt_us_max", "unanswered"}.
@@ -78,13 +78,10 @@ Guard: the peer refuses to run unless every address of every interface in its ne
 namespace is loopback or inside 192.0.2.0/24 (TEST-NET-1; an IPv6 link-local address is
 accepted only on an interface that also has a 192.0.2.0/24 one: the veth), and unless
 PE_PEER_ADDRESS and PE_PEER_PEERS are in 192.0.2.0/24 too, so it can never reach a real
-network. (peer.py's helpers are repeated here: importing peer.py would run its lo-only guard.)
+network. (What the peers share is in cyclone_wire.py.)
 """
 import argparse
-import gc
 import ipaddress
-import json
-import math
 import os
 import socket
 import subprocess
@@ -172,70 +169,25 @@ else:
     <Peers><Peer address="127.0.0.1"/></Peers></Discovery>
 </Domain></CycloneDDS>""")
 
-from cyclonedds.core import InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState, WaitSet  # noqa: E402
-from cyclonedds.domain import DomainParticipant  # noqa: E402
+from cyclonedds.core import Policy, Qos  # noqa: E402
 from cyclonedds.pub import DataWriter  # noqa: E402
 from cyclonedds.sub import DataReader  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
 from cyclonedds.util import duration  # noqa: E402
 
+from cyclone_wire import (ServiceClient, close, emit, missing_steps, participant,  # noqa: E402
+                          percentile, ros_qos, tick, user_data, waitset)
 import lifecycle_types  # noqa: E402
 import rcl_types  # noqa: E402
 from rcl_types import Parameter, ParameterType, from_value, to_value  # noqa: E402
 from ros2_types import JointState  # noqa: E402
 
-ANY = SampleState.NotRead | ViewState.Any | InstanceState.Any
 LIFECYCLE_QUERIES = ["get_state", "get_available_states", "get_available_transitions",
                      "get_transition_graph"]
 SERVICE_CHOICES = list(rcl_types.SERVICES) + LIFECYCLE_QUERIES
 
 
-# --- peer.py's helpers ------------------------------------------------------------------------
-
-def ros_qos(transient_local=False, depth=10, user_data=b""):
-    """What rmw_cyclonedds_cpp makes of a reliable ROS QoS profile (XCDR1 pinned)."""
-    pol = [Policy.Reliability.Reliable(duration(milliseconds=100)),
-           Policy.Durability.TransientLocal if transient_local else Policy.Durability.Volatile,
-           Policy.History.KeepLast(depth),
-           Policy.DataRepresentation(use_cdrv0_representation=True)]
-    if transient_local:
-        pol.append(Policy.DurabilityService(cleanup_delay=0, history=Policy.History.KeepLast(depth),
-                                            max_samples=-1, max_instances=-1,
-                                            max_samples_per_instance=-1))
-    if user_data:
-        pol.append(Policy.Userdata(user_data))
-    return Qos(*pol)
-
-
-def participant():
-    return DomainParticipant(int(os.environ.get("ROS_DOMAIN_ID") or 0))
-
-
-def close(dp):
-    """Delete the participant and (in Cyclone) everything in it now, not at garbage collection."""
-    dp.__del__()
-    gc.collect()
-
-
-def waitset(dp, reader):
-    cond = ReadCondition(reader, ANY)
-    ws = WaitSet(dp)
-    ws.attach(cond)
-    return ws, cond
-
-
-def emit(obj, code=0):
-    print(json.dumps(obj), flush=True)
-    sys.exit(code)
-
-
-def percentile(xs, p):
-    """Nearest-rank percentile of xs (None when empty)."""
-    if not xs:
-        return None
-    s = sorted(xs)
-    return s[max(0, math.ceil(p / 100 * len(s)) - 1)]
-
+# --- services --------------------------------------------------------------------------------
 
 def service_types(srv, cyclone):
     if srv in LIFECYCLE_QUERIES:
@@ -248,53 +200,9 @@ def default_request(srv):
     return dict(prefixes=[], depth=rcl_types.DEPTH_RECURSIVE) if srv == "list_parameters" else {}
 
 
-class Service:
-    """A client of one of the node's services, with rmw_cyclonedds' endpoints."""
-
-    def __init__(self, dp, node, name, cyclone):
-        self.name, self.cyclone = name, cyclone
-        self.Req, self.Resp = service_types(name, cyclone)
-        ud = f"clientid=py.{uuid.uuid4().hex[:16]}.{os.getpid()};".encode()
-        self.rq = DataWriter(dp, Topic(dp, f"rq{node}/{name}Request", self.Req), qos=ros_qos(user_data=ud))
-        self.rr = DataReader(dp, Topic(dp, f"rr{node}/{name}Reply", self.Resp), qos=ros_qos(user_data=ud))
-        self.guid = self.rq.instance_handle & (2 ** 64 - 1)  # what rmw_cyclonedds puts in the header
-        self.ws, self.cond = waitset(dp, self.rr)
-        self.seq = 0
-        self.sent = 0
-        self.resends = 0
-
-    def matched(self):
-        """(request writer matched a reader, reply reader matched a writer): matched status."""
-        return (self.rq.get_publication_matched_status().current_count > 0,
-                self.rr.get_subscription_matched_status().current_count > 0)
-
-    def call(self, timeout, retry=None, **fields):
-        """(reply or None, seconds from the first send to the reply). With `retry`, the request
-        is resent after that many seconds of silence (counted in .resends); an earlier attempt's
-        reply counts."""
-        self.rr.take(N=64, condition=self.cond)  # no stale reply answers this call
-        seqs, t_sent = set(), -1e9
-        t_first = time.monotonic()
-        t_end = t_first + timeout
-        while True:
-            now = time.monotonic()
-            if now >= t_end:
-                return None, None
-            if not seqs or (retry is not None and now - t_sent >= retry):
-                self.seq += 1
-                head = dict(client_guid=self.guid, seq=self.seq) if self.cyclone else {}
-                self.rq.write(self.Req(**head, **fields))
-                self.resends += bool(seqs)
-                seqs.add(self.seq)
-                self.sent += 1
-                t_sent = now
-            self.ws.wait(duration(milliseconds=min(50, max(1, int((t_end - now) * 1e3)))))
-            for s in self.rr.take(N=16, condition=self.cond):
-                if not isinstance(s, self.Resp):
-                    continue
-                # rmw filters replies on the header; with no header we are the only client
-                if not self.cyclone or (s.client_guid == self.guid and s.seq in seqs):
-                    return s, time.monotonic() - t_first
+def Service(dp, node, name, cyclone):
+    """A client of one of the node's parameter or lifecycle services."""
+    return ServiceClient(dp, node, name, *service_types(name, cyclone), cyclone)
 
 
 def wait_matched(svc, timeout):
@@ -439,6 +347,7 @@ def clients(a):
     emit({"count": a.count, "answered_first": answered, "unanswered": unanswered,
           "never_matched": never, "never_matched_endpoints": which,
           "rtt_ms_p50": ms(percentile(rtts, 50)), "rtt_ms_p99": ms(percentile(rtts, 99)),
+          "rtt_ms_max": ms(max(rtts, default=None)),
           "match_s_p50": None if not match_s else round(percentile(match_s, 50), 3)},
          0 if answered == a.count else 1)
 
@@ -468,11 +377,6 @@ def rtt(a):
 
 
 # --- late-subscriber --------------------------------------------------------------------------
-
-def missing_steps(stamps, period_ns):
-    steps = sorted({round(s / period_ns) for s in stamps})
-    return steps[-1] - steps[0] + 1 - len(steps) if steps else 0
-
 
 def late_subscriber(a):
     dp = participant()
@@ -516,24 +420,9 @@ def late_subscriber(a):
 # --- host-ticker ------------------------------------------------------------------------------
 
 def host_ticker(a):
-    """No DDS: a plain loop with tokio's MissedTickBehavior::Skip rule (a tick whose deadline has
-    passed is dropped). Run next to the nodes, it shows what this host's scheduling allows."""
-    period = a.period_ms * 1e-3
-    t0, k, ticks, gaps = time.monotonic(), 0, 0, []
-    last, last_wall = t0, time.time()
-    while True:
-        k += 1
-        time.sleep(max(0.0, t0 + k * period - time.monotonic()))
-        now = time.monotonic()
-        if now - t0 > a.seconds:
-            break
-        ticks += 1
-        if now - last > a.gap_over * period:
-            gaps.append([round(last_wall, 4), round((now - last) * 1e3, 2)])
-        last, last_wall = now, time.time()
-        if now - (t0 + k * period) >= period:
-            k = int((now - t0) / period)  # skip to the next tick still ahead
-    emit({"rate_hz": round(ticks / a.seconds, 2), "gaps": gaps})
+    """No DDS: a plain loop beside the nodes (cyclone_wire.tick)."""
+    t = tick(a.seconds, a.period_ms * 1e-3, a.gap_over)
+    emit({"rate_hz": t["rate_hz"], "gaps": t["gaps"]})
 
 
 # --- type-hashes ------------------------------------------------------------------------------
@@ -595,15 +484,6 @@ def type_hashes(a):
         time.sleep(0.05)
     close(dp)
     emit({"topics": found, "missing": [t for t in want if t not in found]}, 0 if len(found) == len(want) else 1)
-
-
-def user_data(entity_qos):
-    """rmw-style USER_DATA 'k=v;...' of a discovered endpoint, as a dict."""
-    try:
-        raw = entity_qos[Policy.Userdata].data.decode(errors="replace")
-    except Exception:  # noqa: BLE001  no USER_DATA
-        return {}
-    return dict(kv.split("=", 1) for kv in raw.split(";") if "=" in kv)
 
 
 # --- late-reply-reader ----------------------------------------------------------------------

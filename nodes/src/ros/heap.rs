@@ -14,9 +14,17 @@
 /// Blocks of this size or more get a mapping of their own (glibc's initial threshold).
 pub const LARGE_BLOCK_BYTES: usize = 128 * 1024;
 
-/// Fixes glibc's `mmap` threshold at [`LARGE_BLOCK_BYTES`]. An error says why it could not;
-/// other C libraries (musl) always map large blocks and need nothing.
+/// Fixes glibc's `mmap` threshold at [`LARGE_BLOCK_BYTES`], unless the environment sets it
+/// (`MALLOC_MMAP_THRESHOLD_`, or `glibc.malloc.mmap_threshold` in `GLIBC_TUNABLES`): a
+/// threshold given there stands. An error says why it could not; other C libraries (musl)
+/// always map large blocks and need nothing.
 pub fn return_large_blocks() -> Result<(), String> {
+    if threshold_set_by_environment(
+        std::env::var("MALLOC_MMAP_THRESHOLD_").ok().as_deref(),
+        std::env::var("GLIBC_TUNABLES").ok().as_deref(),
+    ) {
+        return Ok(());
+    }
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
         // SAFETY: mallopt only sets an allocator tunable; called before any thread starts.
@@ -41,5 +49,31 @@ pub fn mapped_block_bytes() -> usize {
     #[cfg(not(all(target_os = "linux", target_env = "gnu")))]
     {
         0
+    }
+}
+
+/// Does the environment (`MALLOC_MMAP_THRESHOLD_`, `GLIBC_TUNABLES`) set the threshold?
+pub fn threshold_set_by_environment(env_threshold: Option<&str>, tunables: Option<&str>) -> bool {
+    env_threshold.is_some_and(|v| !v.trim().is_empty())
+        || tunables.is_some_and(|t| {
+            t.split(':')
+                .any(|kv| kv.trim_start().starts_with("glibc.malloc.mmap_threshold="))
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::threshold_set_by_environment as set;
+
+    #[test]
+    fn a_threshold_from_the_environment_stands() {
+        assert!(!set(None, None));
+        assert!(!set(Some(" "), Some("glibc.malloc.arena_max=2")));
+        assert!(set(Some("33554432"), None));
+        assert!(set(
+            None,
+            Some("glibc.malloc.arena_max=2:glibc.malloc.mmap_threshold=65536")
+        ));
+        assert!(!set(None, Some("glibc.malloc.mmap_max=0")));
     }
 }
