@@ -58,6 +58,9 @@ two_hosts_up "$H" || exit 2
 # Each host's DDS settings, as the README's "Two machines" section gives them.
 unset ROS_LOCALHOST_ONLY ROS_AUTOMATIC_DISCOVERY_RANGE
 export ROS_DOMAIN_ID=47 ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
+# The nodes' logs (kept when a check fails) say when a server sent a reply before it saw the
+# client's reply reader (ros2-client 0001), besides the DDS stack's errors.
+export PE_HYBRID_DDS_LOG=${PE_HYBRID_DDS_LOG:-error,ros2_client::service=info}
 # (Commands, not functions: `ip netns exec` and `env` exec the node, so $! is the node's pid,
 # the one to measure and to stop with SIGINT.)
 ON_WS=(ip netns exec "$WS" env PE_HYBRID_DDS_INTERFACES=$WS_ADDR RMW_IMPLEMENTATION=rmw_fastrtps_cpp)

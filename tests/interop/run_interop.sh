@@ -35,6 +35,9 @@ done
 
 # --- the suite, real time ----------------------------------------------------------------------
 export ROS_DOMAIN_ID=17 RMW_IMPLEMENTATION=rmw_cyclonedds_cpp ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+# The nodes' logs (kept when a check fails) say when a server sent a reply before it saw the
+# client's reply reader (ros2-client 0001), besides the DDS stack's errors.
+export PE_HYBRID_DDS_LOG=${PE_HYBRID_DDS_LOG:-error,ros2_client::service=info}
 LOGS=$(mktemp -d /tmp/pe_interop.XXXXXX)
 declare -A PID
 for n in plant_bridge pam_converter motor_stabilizer planner; do

@@ -19,6 +19,18 @@ where
     if let Err(e) = crate::ros::heap::return_large_blocks() {
         eprintln!("warning: {e}");
     }
+    // What rustdds and ros2-client log goes to stderr, not nowhere.
+    let exe = std::env::args_os()
+        .next()
+        .and_then(|a| {
+            std::path::Path::new(&a)
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+        })
+        .unwrap_or_else(|| "node".into());
+    if let Err(e) = crate::ros::dds_log::install(&exe) {
+        eprintln!("warning: {e}; the DDS log stays at error");
+    }
     // One thread: a node's work is a short reaction per message, and on a small machine the
     // hand-offs between worker threads cost more latency than they save (the planner's solver
     // runs on the blocking pool).

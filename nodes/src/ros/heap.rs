@@ -4,9 +4,10 @@
 //! but it then raises that threshold to the size just freed (up to 32 MiB). After the first
 //! trajectory (280 KB) or DDS receive buffer (256 KiB) is freed, blocks of that size come from
 //! the arenas instead, where freed space between live blocks stays mapped. A node that takes
-//! a plan every 30 s then grows its RSS by a few hundred kB a plan, for as long as it runs
-//! (measured across two hosts: the recorder +2.3 MB in 17 plans). Keeping the threshold where
-//! glibc starts makes every large block a mapping of its own again, returned when freed.
+//! a plan every 30 s then grows its RSS in steps at the plans, for as long as it runs
+//! (measured across two hosts, 17 plans in 3 minutes: the recorder +2.4 MB; +1.4 MB with the
+//! threshold fixed, most of that its `/diagnostics` history filling). Keeping the threshold
+//! where glibc starts makes every large block a mapping of its own again, returned when freed.
 //!
 //! The cost is one `mmap`/`munmap` pair per large block: a few per plan, and one per 256 KiB
 //! of received DDS traffic; the control loops allocate nothing that large per step.

@@ -3,6 +3,7 @@
 //! diagnostics and the managed-node (lifecycle) interface. Nothing here knows about the arm.
 
 pub mod args;
+pub mod dds_log;
 pub mod diagnostics;
 pub mod env;
 pub mod heap;
