@@ -108,6 +108,16 @@ fn trigger_client(
     .unwrap()
 }
 
+/// A participant serving `std_srvs/Trigger` on `/dds_stack/NAME`, answering `message`
+/// (the participant and node are returned: dropping them ends the server).
+fn trigger_server(domain: u16, name: &str, message: String) -> (Context, Node, Name) {
+    let ctx = context(domain);
+    let mut server_node = node(&ctx, "server");
+    let name = Name::new("/dds_stack", name).unwrap();
+    serve_trigger(&mut server_node, &name, message);
+    (ctx, server_node, name)
+}
+
 /// A new participant with a `std_srvs/Trigger` client of `name` that has discovered the
 /// service (the participant and node are returned: dropping them ends the client).
 async fn new_trigger_client(
@@ -161,11 +171,8 @@ fn rss_kb() -> u64 {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_service_reply_larger_than_a_datagram_arrives() {
     let _one = ONE_AT_A_TIME.lock().await;
-    let ctx = context(81);
-    let mut server_node = node(&ctx, "server");
-    let name = Name::new("/dds_stack", "big_reply").unwrap();
     let big = "x".repeat(200_000);
-    serve_trigger(&mut server_node, &name, big.clone());
+    let (_ctx, _server_node, name) = trigger_server(81, "big_reply", big.clone());
     let (_cctx, _cn, client) = new_trigger_client(81, 0, &name).await;
     // Resent on silence, so only a reply that can never arrive fails the test.
     let got = call_trigger(&client, 5, Duration::from_secs(3)).await;
@@ -379,10 +386,7 @@ async fn keep_last_1_reader_child() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn fifty_new_clients_each_get_their_first_reply() {
     let _one = ONE_AT_A_TIME.lock().await;
-    let ctx = context(84);
-    let mut server_node = node(&ctx, "server");
-    let name = Name::new("/dds_stack", "first_reply").unwrap();
-    serve_trigger(&mut server_node, &name, "ok".into());
+    let (_ctx, _server_node, name) = trigger_server(84, "first_reply", "ok".into());
     let mut lost = vec![];
     for i in 0..50 {
         let (_cctx, _cn, client) = new_trigger_client(84, i, &name).await;
@@ -398,10 +402,7 @@ async fn fifty_new_clients_each_get_their_first_reply() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn clients_that_leave_leave_no_topic_records() {
     let _one = ONE_AT_A_TIME.lock().await;
-    let ctx = context(85);
-    let mut server_node = node(&ctx, "server");
-    let name = Name::new("/dds_stack", "records").unwrap();
-    serve_trigger(&mut server_node, &name, "ok".into());
+    let (ctx, _server_node, name) = trigger_server(85, "records", "ok".into());
     tokio::time::sleep(Duration::from_millis(500)).await;
     let before = ctx.discovered_topics_raw().len();
     for i in 0..12 {

@@ -58,24 +58,12 @@ start_node() {
   sleep 1
 }
 peer() { (cd "$HERE" && "$PY" lifecycle_peer.py --node /pe_arm/plant_bridge "$@" 2>>"$LOGS/peer.err"); }
-# verdict JSON CODE: runs CODE with r = the parsed JSON line; need(cond, msg) records a
-# failure; prints the failures, "" when none. The peer's own "failures" always count.
-verdict() {
-  "$PY" - "$@" <<'EOF'
-import json, sys
-bad = []
-def need(cond, msg):
-    cond or bad.append(msg)
-try:
-    r = json.loads(sys.argv[1])
-except ValueError:
-    print("lifecycle_peer.py printed no JSON: %r" % sys.argv[1][-200:]); sys.exit()
-bad += r.get("failures", [])
+# lverdict JSON CODE: common.sh's verdict, where the peer's own "failures" and "error"
+# always count.
+PEER_CHECKS='bad += r.get("failures", [])
 need("error" not in r, r.get("error", ""))
-exec(sys.argv[2])
-print("; ".join(bad))
-EOF
-}
+'
+lverdict() { verdict "$1" "$PEER_CHECKS$2"; }
 passed=0 failed=0
 report() {  # report NAME REASON JSON...
   local name=$1 reason=$2; shift 2
@@ -95,7 +83,7 @@ start=${PE_LIFECYCLE_START:-inactive}
 start_node walk_cyclone rmw_cyclonedds_cpp -p start:=inactive
 out=$(peer --mapping cyclone --expect-start "$start")
 stop_node
-report walk_cyclone "$(verdict "$out" "$WALKED")" "$out"
+report walk_cyclone "$(lverdict "$out" "$WALKED")" "$out"
 
 # (b) the walk, Enhanced mapping, from unconfigured to finalized
 if ((BRIDGE)); then
@@ -110,7 +98,7 @@ need(r.get("end_state") == [4, "finalized"], "not finalized: %s" % r.get("end_st
 need(r.get("configure_when_finalized") is False, "configure from finalized: %s" % r.get("configure_when_finalized"))'
 fi
 stop_node
-report walk_enhanced "$(verdict "$out" "$code")" "$out"
+report walk_enhanced "$(lverdict "$out" "$code")" "$out"
 
 # (c) a latched fault: activate refused; clear_fault; activate; the node drops to inactive
 if ((! BRIDGE)); then
@@ -118,11 +106,11 @@ if ((! BRIDGE)); then
   refused=$(peer --steps activate)
   cleared=$(peer --clear-fault --steps activate --watch 2.5)
   stop_node
-  r1=$(verdict "$refused" '
+  r1=$(lverdict "$refused" '
 s = r.get("steps", [{}])[0]
 need(s.get("success") is False and s.get("state_after") == [2, "inactive"], "activate with a fault: %s" % s)
 need(s.get("events") == [[3, "activate", 2, 13], [31, "transition_failure", 13, 2]], "events %s" % s.get("events"))')
-  r2=$(verdict "$cleared" '
+  r2=$(lverdict "$cleared" '
 need(r.get("clear_fault", {}).get("success") is True, "clear_fault: %s" % r.get("clear_fault"))
 need(r.get("steps", [{}])[0].get("success") is True, "activate after clear_fault: %s" % r.get("steps"))
 need(r.get("watched_events") == [[4, "deactivate", 3, 14], [40, "transition_success", 14, 2]],
