@@ -56,7 +56,11 @@ if [ -x tests/interop/run_interop.sh ]; then
   fi
   rm -f "$log.soak"
 fi
-# One closing line over every test binary.
+# What failed, named (each check's first line), then one closing line over every test binary.
+if grep -qE '^FAIL |--- FAILED$|^test .* FAILED$' "$log"; then
+  echo "== what failed"
+  grep -E '^FAIL |--- FAILED$|^test .* FAILED$' "$log" | cut -c1-400
+fi
 awk '/^test result:|^interop:|^lifecycle interop:|^bag interop:|^cross-host:|^soak:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      END { printf "tests: %d passed, %d failed\n", p, f }' "$log"
 rm -f "$log"

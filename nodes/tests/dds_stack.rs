@@ -14,6 +14,10 @@
 //! - ros2-client 0001 (the server waits for the client's reply reader): 50 new clients in a
 //!   row, each sending the instant `wait_for_service` returns, all get their first reply. The
 //!   deterministic check is tests/interop/run_interop.sh first_reply_late_reader.
+//! - ros2-client 0005 (a wait re-checks on every event): a client whose node saw a burst of
+//!   other matches while its `wait_for_service` was not being polled still finds the
+//!   service. On the published crate the burst fills the wait's 8-event channel, the
+//!   service's own match events are dropped, and the wait never ends.
 //!
 //! The DDS participants stay on 127.0.0.1 (run in a network namespace with only `lo`, as
 //! tests/run_all.sh does). One test at a time: the memory test measures the whole process.
@@ -429,4 +433,68 @@ async fn clients_that_leave_leave_no_topic_records() {
             tokio::time::sleep(Duration::from_millis(50)).await;
         }
     }
+}
+
+/// ros2-client 0005: `wait_for_service` ends once the service is matched, even when the
+/// events telling it so were dropped because a burst of other matches filled its channel.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_wait_for_service_survives_a_burst_of_other_matches() {
+    let _one = ONE_AT_A_TIME.lock().await;
+    let topics: Vec<Name> = (0..12)
+        .map(|i| Name::new("/dds_stack", &format!("burst{i}")).unwrap())
+        .collect();
+    let cctx = context(86);
+    let mut cn = node(&cctx, "waiter");
+    // Readers that the burst's writers will match.
+    let mut subs = vec![];
+    for name in &topics {
+        let t = cn
+            .create_topic(name, joint_state_type(), &qos::reliable(DEPTH))
+            .unwrap();
+        subs.push(
+            cn.create_subscription::<JointState>(&t, Some(qos::reliable(DEPTH)))
+                .unwrap(),
+        );
+    }
+    // The other participant, discovered before the wait starts (so that the matches of its
+    // node's own endpoints are not among the wait's events).
+    let sctx = context(86);
+    let mut sn = node(&sctx, "burster");
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    let name = Name::new("/dds_stack", "burst_service").unwrap();
+    let client = trigger_client(&mut cn, &name);
+    let mut wait = Box::pin(client.wait_for_service(&cn));
+    // The first poll registers the wait's event channels; then it is left unpolled, as a
+    // task on a busy executor is.
+    assert!(futures::FutureExt::now_or_never(&mut wait).is_none());
+    // The burst: 12 writers matched by the waiting node's readers.
+    let mut pubs = vec![];
+    for name in &topics {
+        let t = sn
+            .create_topic(name, joint_state_type(), &qos::reliable(DEPTH))
+            .unwrap();
+        pubs.push(
+            sn.create_publisher::<JointState>(&t, Some(qos::reliable(DEPTH)))
+                .unwrap(),
+        );
+    }
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while subs.iter().any(|s| s.get_publisher_count(&cn) == 0) {
+        assert!(
+            Instant::now() < deadline,
+            "the burst's writers were not matched in 20 s"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    serve_trigger(&mut sn, &name, "ok".into());
+    // Let the service's endpoints match (their events now find the channels full).
+    tokio::time::sleep(Duration::from_secs(3)).await;
+    tokio::time::timeout(Duration::from_secs(20), wait)
+        .await
+        .expect("wait_for_service never ended although the service was matched");
+    let reply = call_trigger(&client, 5, Duration::from_secs(3)).await;
+    assert!(
+        reply.is_some_and(|r| r.success),
+        "no reply after the wait ended"
+    );
 }
