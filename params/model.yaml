@@ -20,6 +20,8 @@ pam:
   alpha_max: 0.25        #   (FESTO data sheet)
   regulator_min: 0.0     # regulator pressure range [MPa] (Fig. 2)
   regulator_max: 0.6
+  force_scale: 1.0       # the force is force_scale x eq. 2: identified (pe_identify), 1 = as fitted
+  pressure_offset: 0.0   # eq. 2 at P - pressure_offset [MPa]: identified, 0 = none
 valve:
   time_constant: 0.4     # C [s] (Sec. II-C)
   discretization: exact  # beta = 1 - exp(-dt/C); `paper_print` = the printed exp(+dt/C)

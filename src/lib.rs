@@ -13,6 +13,7 @@
 pub mod control;
 pub mod cost;
 pub mod hardware;
+pub mod identify;
 pub mod ilqg;
 pub mod lifecycle;
 pub mod lqr;

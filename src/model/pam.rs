@@ -117,11 +117,13 @@ impl PamMap {
         }
     }
 
-    /// Eq. (2) without any clamping: the force at pressure `pressure` and contraction `alpha`.
+    /// Eq. (2) without any clamping: the force at pressure `pressure` and contraction `alpha`,
+    /// times `force_scale`, at `pressure - pressure_offset` (MODEL.md §3).
     #[inline]
     pub fn force_unclamped(&self, pressure: f64, alpha: f64) -> f64 {
         let (fl, fu) = (self.p.fit_lower.eval(alpha), self.p.fit_upper.eval(alpha));
-        ((fu - fl) * pressure + self.p.p_upper * fl - self.p.p_lower * fu)
+        let pressure = pressure - self.p.pressure_offset;
+        self.p.force_scale * ((fu - fl) * pressure + self.p.p_upper * fl - self.p.p_lower * fu)
             / (self.p.p_upper - self.p.p_lower)
     }
 
@@ -129,7 +131,8 @@ impl PamMap {
     #[inline]
     fn force_slope(&self, pressure: f64, alpha: f64) -> f64 {
         let (dl, du) = (self.p.fit_lower.slope(alpha), self.p.fit_upper.slope(alpha));
-        ((du - dl) * pressure + self.p.p_upper * dl - self.p.p_lower * du)
+        let pressure = pressure - self.p.pressure_offset;
+        self.p.force_scale * ((du - dl) * pressure + self.p.p_upper * dl - self.p.p_lower * du)
             / (self.p.p_upper - self.p.p_lower)
     }
 
@@ -156,12 +159,16 @@ impl PamMap {
         }
     }
 
-    /// Eq. (6), unclamped: the pressure giving force `force` at contraction `alpha`.
+    /// Eq. (6), unclamped: the pressure giving force `force` at contraction `alpha` (the
+    /// inverse of [`Self::force_unclamped`], scale and offset included).
     #[inline]
     pub fn pressure_unclamped(&self, force: f64, alpha: f64) -> f64 {
         let (fl, fu) = (self.p.fit_lower.eval(alpha), self.p.fit_upper.eval(alpha));
-        ((self.p.p_upper - self.p.p_lower) * force - (self.p.p_upper * fl - self.p.p_lower * fu))
-            / (fu - fl)
+        let force = force / self.p.force_scale;
+        self.p.pressure_offset
+            + ((self.p.p_upper - self.p.p_lower) * force
+                - (self.p.p_upper * fl - self.p.p_lower * fu))
+                / (fu - fl)
     }
 
     /// Eq. (6) at a given real contraction, clamped to the regulator range.
@@ -251,10 +258,31 @@ mod tests {
         let mut elastic = ModelParams::default().pam;
         elastic.tendon_stiffness = Some(4.0e5);
         elastic.laxity = -0.002;
+        let mut weak = elastic;
+        weak.force_scale = 0.85;
+        weak.pressure_offset = 0.01;
         vec![
             PamMap::new(&ModelParams::default().pam),
             PamMap::new(&elastic),
+            PamMap::new(&weak),
         ]
+    }
+
+    #[test]
+    fn force_scale_and_pressure_offset_act_as_documented() {
+        let nominal = PamMap::new(&ModelParams::default().pam);
+        let mut p = ModelParams::default().pam;
+        p.force_scale = 0.85;
+        p.pressure_offset = 0.01;
+        let m = PamMap::new(&p);
+        for alpha in [0.0, 0.05, 0.12] {
+            for pressure in [0.25, 0.4, 0.55] {
+                let want = 0.85 * nominal.force_unclamped(pressure - 0.01, alpha);
+                assert!((m.force_unclamped(pressure, alpha) - want).abs() < 1e-9);
+                let back = m.pressure_unclamped(m.force_unclamped(pressure, alpha), alpha);
+                assert!((back - pressure).abs() < 1e-12, "{back} for {pressure}");
+            }
+        }
     }
 
     #[test]
@@ -297,7 +325,7 @@ mod tests {
         /// force -> pressure -> force is the identity inside the valid range, for both an
         /// inextensible and an elastic, lax wire.
         #[test]
-        fn force_pressure_force_identity(theta in 0.0f64..1.5, frac in 0.0f64..1.0, which in 0usize..2) {
+        fn force_pressure_force_identity(theta in 0.0f64..1.5, frac in 0.0f64..1.0, which in 0usize..3) {
             let m = maps()[which];
             // The largest force the regulator can give at this angle.
             let fmax = m.force_at(m.params().regulator_max, theta).value;
@@ -312,7 +340,7 @@ mod tests {
 
         /// Any finite input gives a finite output, clamped into range and reported.
         #[test]
-        fn never_nan(force in -1e5f64..1e5, theta in -10.0f64..10.0, pressure in -1.0f64..2.0, which in 0usize..2) {
+        fn never_nan(force in -1e5f64..1e5, theta in -10.0f64..10.0, pressure in -1.0f64..2.0, which in 0usize..3) {
             let m = maps()[which];
             let p = m.pressure_for_torque(force * m.params().pulley_radius, theta);
             prop_assert!(p.value.is_finite());

@@ -146,6 +146,18 @@ pub struct PamParams {
     pub regulator_min: f64,
     /// Highest pressure the regulator can give [MPa].
     pub regulator_max: f64,
+    /// How strong this muscle is against its fits: the force is `force_scale` times eq. (2)
+    /// (identified; 1 = as fitted). A real muscle is not its data sheet.
+    #[serde(default = "one")]
+    pub force_scale: f64,
+    /// The pressure the fits' zero is offset by [MPa]: eq. (2) is evaluated at
+    /// `P - pressure_offset` (identified; 0 = none), e.g. a sensor's or regulator's offset.
+    #[serde(default)]
+    pub pressure_offset: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 impl Default for PamParams {
@@ -171,6 +183,8 @@ impl Default for PamParams {
             alpha_max: 0.25,
             regulator_min: 0.0,
             regulator_max: 0.6,
+            force_scale: 1.0,
+            pressure_offset: 0.0,
         }
     }
 }
@@ -352,6 +366,20 @@ impl ModelParams {
                 reason: "regulator_min must be below regulator_max".into(),
             });
         }
+        check_range(
+            "pam.force_scale",
+            p.force_scale,
+            0.05,
+            20.0,
+            "in [0.05, 20]",
+        )?;
+        check_range(
+            "pam.pressure_offset",
+            p.pressure_offset,
+            -0.2,
+            0.2,
+            "in [-0.2, 0.2] MPa",
+        )?;
         // The two fits must not cross inside the valid range, or eq. (6) divides by zero.
         let n = 64;
         for i in 0..=n {

@@ -1,0 +1,141 @@
+//! The valve's time constant from the pressure response (docs/model.md §4 and §9): the
+//! measured pressure against a first-order lag of the applied command,
+//!
+//! ```text
+//! P_hat[k+1] = a P_hat[k] + (1 - a) P_cmd[k - d],   a = exp(-dt / C)
+//! ```
+//!
+//! fitted as an output error (the simulated response against the measurement, so that
+//! pressure noise does not bias C as it would in an equation error), by Gauss-Newton on C,
+//! for each latency `d` up to `max_delay` periods; the best is kept. The response starts
+//! once, from the first measured pressure, and the first `SETTLE` periods are not scored:
+//! restarting it from noisy measurements would bias C low (a shorter C makes each
+//! restart's error die out sooner), and a stable first-order lag driven by the known
+//! command does not drift.
+
+use super::{lsq, require_positive, Estimate, IdentifyError, IdentifySettings, Record};
+use crate::model::ModelParams;
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+/// The valve's estimates.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ValveFit {
+    pub time_constant: f64,
+    /// The command path's latency found [periods].
+    pub delay: usize,
+    pub samples: usize,
+    /// Residual standard deviation [MPa].
+    pub residual_std: f64,
+    pub inflation: f64,
+    pub estimates: Vec<Estimate>,
+}
+
+impl ValveFit {
+    /// Puts the estimate into `model`.
+    pub fn apply(&self, model: &mut ModelParams) {
+        model.valve.time_constant = self.time_constant;
+    }
+}
+
+/// Periods at the start whose residuals are not scored (the start's error dying out).
+const SETTLE: usize = 500;
+
+/// Residuals `P - P_hat` and their derivative with respect to C.
+fn response(record: &Record, c: f64, delay: usize) -> (Vec<f64>, Vec<f64>) {
+    let n = record.len();
+    let a = (-record.dt / c).exp();
+    let da_dc = a * record.dt / (c * c);
+    let mut r = Vec::with_capacity(n);
+    let mut j = Vec::with_capacity(n);
+    let (mut p, mut g) = (record.pressure.get(delay).copied().unwrap_or(0.0), 0.0);
+    for k in delay..n {
+        if k - delay >= SETTLE {
+            r.push(record.pressure[k] - p);
+            j.push(g);
+        }
+        let u = record.pressure_command[k - delay];
+        // d/da of a p + (1 - a) u is p - u (with p's own derivative carried in g).
+        g = a * g + (p - u) * da_dc;
+        p = a * p + (1.0 - a) * u;
+    }
+    (r, j)
+}
+
+/// Fits C; see the module documentation.
+pub fn fit(
+    record: &Record,
+    nominal: &ModelParams,
+    settings: &IdentifySettings,
+) -> Result<ValveFit, IdentifyError> {
+    let mut best: Option<(f64, usize, f64)> = None;
+    for delay in 0..=settings.max_delay {
+        let mut c = nominal.valve.time_constant;
+        for _ in 0..40 {
+            let (r, j) = response(record, c, delay);
+            let jm = DMatrix::from_column_slice(j.len(), 1, &j);
+            let step = lsq::solve(
+                "valve",
+                &jm,
+                &DVector::from_vec(r.clone()),
+                &["valve.time_constant"],
+                1.0,
+            )?;
+            let ssr: f64 = r.iter().map(|v| v * v).sum();
+            let mut t = 1.0;
+            let mut next = None;
+            for _ in 0..20 {
+                let trial = c + t * step.x[0];
+                if trial > 0.0 {
+                    let (rt, _) = response(record, trial, delay);
+                    if rt.iter().map(|v| v * v).sum::<f64>() <= ssr {
+                        next = Some(trial);
+                        break;
+                    }
+                }
+                t *= 0.5;
+            }
+            let Some(n) = next else { break };
+            let done = (n - c).abs() < 1e-9 * c;
+            c = n;
+            if done {
+                break;
+            }
+        }
+        let (r, _) = response(record, c, delay);
+        let rms = (r.iter().map(|v| v * v).sum::<f64>() / r.len().max(1) as f64).sqrt();
+        if best.is_none_or(|b| rms < b.2) {
+            best = Some((c, delay, rms));
+        }
+    }
+    let (c, delay, _) = best.expect("at least one delay tried");
+    require_positive("valve.time_constant", c, "the valve time constant")?;
+    let (r, j) = response(record, c, delay);
+    if r.len() < 200 {
+        return Err(IdentifyError::TooFewSamples {
+            what: "valve".into(),
+            have: r.len(),
+            need: 200,
+        });
+    }
+    let jm = DMatrix::from_column_slice(j.len(), 1, &j);
+    let rv = DVector::from_vec(r);
+    let inflation = lsq::integrated_autocorrelation(rv.as_slice());
+    let f = lsq::solve("valve", &jm, &rv, &["valve.time_constant"], inflation)?;
+    let residual_std = (rv.norm_squared() / (rv.len() - 1) as f64).sqrt();
+    let std = f.std(0);
+    Ok(ValveFit {
+        time_constant: c,
+        delay,
+        samples: rv.len(),
+        residual_std,
+        inflation,
+        estimates: vec![Estimate::new(
+            "valve.time_constant",
+            c,
+            std,
+            "s",
+            nominal.valve.time_constant,
+        )],
+    })
+}

@@ -1,0 +1,217 @@
+//! Identification of an arm that is not the model (issue: identify the model from recorded
+//! runs): the excitation experiment run on a simulated arm whose true parameters differ
+//! from `params/model.yaml` (I +20 %, mu x2, mass +10 %, C +25 %, a PAM 15 % weaker than
+//! its fits, 5 mm of laxity and a finite tendon stiffness, where the nominal model has
+//! neither), with sensor noise and the I/O board's quantization; then the fits.
+
+use pe_hybrid::identify::excite::{Excitation, ExciteSettings};
+use pe_hybrid::identify::{identify, validate, IdentifyError, IdentifySettings, Record};
+use pe_hybrid::model::ModelParams;
+use pe_hybrid::plant::sim::NoiseConfig;
+use pe_hybrid::plant::{Command, Plant, SimConfig, SimPlant};
+
+/// The true arm.
+fn true_arm() -> ModelParams {
+    let mut m = ModelParams::default();
+    m.arm.inertia *= 1.2;
+    m.arm.friction *= 2.0;
+    m.arm.mass *= 1.1;
+    m.valve.time_constant *= 1.25;
+    m.pam.force_scale = 0.85;
+    m.pam.laxity = 0.005;
+    m.pam.tendon_stiffness = Some(4.0e5);
+    m
+}
+
+/// The board's resolution (params/hardware.yaml): encoder, load cell, pressure sensor.
+const ANGLE_COUNT: f64 = std::f64::consts::TAU / 20000.0;
+const FORCE_COUNT: f64 = 0.2;
+const PRESSURE_COUNT: f64 = 1.7e-5;
+
+fn quantize(x: f64, q: f64) -> f64 {
+    (x / q).round() * q
+}
+
+/// Runs the excitation on `truth` (noise seed `seed`) and records what the bridge would.
+fn excitation_run(truth: &ModelParams, nominal: &ModelParams, seed: u64) -> Record {
+    let settings = ExciteSettings {
+        seed,
+        ..Default::default()
+    };
+    let e = Excitation::new(&settings, nominal).unwrap();
+    let config = SimConfig {
+        initial_angle: settings.center,
+        motor_limit: 300.0,
+        noise: NoiseConfig {
+            angle_std: 0.0,
+            velocity_std: 0.01,
+            pressure_std: 0.002,
+            force_std: 2.0,
+            seed,
+        },
+        ..Default::default()
+    };
+    let mut plant = SimPlant::new(truth, &config);
+    let dt = nominal.dt;
+    let mut r = Record {
+        dt,
+        ..Default::default()
+    };
+    let r_pulley = truth.pam.pulley_radius;
+    let limits = pe_hybrid::model::TorqueLimits::new(&truth.limits);
+    for k in 0..e.steps(dt) {
+        let m = plant.read().unwrap();
+        let theta = quantize(m.theta, ANGLE_COUNT);
+        let force = quantize(m.force, FORCE_COUNT);
+        let pam_torque = limits.saturate(r_pulley * force, theta).value;
+        let t = k as f64 * dt;
+        let cmd = Command {
+            pressure: e.pressure(t),
+            motor_torque: e.motor(t, theta, m.theta_dot, pam_torque),
+        };
+        plant.write(&cmd).unwrap();
+        r.theta.push(theta);
+        r.pressure.push(quantize(m.pressure, PRESSURE_COUNT));
+        r.pressure_command.push(cmd.pressure);
+        r.force.push(force);
+        r.pam_torque.push(pam_torque);
+        r.motor_torque.push(cmd.motor_torque);
+        plant.advance(dt).unwrap();
+    }
+    r
+}
+
+#[test]
+fn identifies_an_arm_that_is_not_the_model() {
+    let nominal = ModelParams::default();
+    let truth = true_arm();
+    let run = excitation_run(&truth, &nominal, 11);
+    let id = identify(&run, &nominal, &IdentifySettings::default()).expect("identified");
+    let est = |key: &str| {
+        id.estimates
+            .iter()
+            .find(|e| e.key == key)
+            .unwrap_or_else(|| panic!("no estimate of {key}: {:#?}", id.estimates))
+    };
+    let report: String = id
+        .estimates
+        .iter()
+        .map(|e| {
+            format!(
+                "{} = {:.6} [{:.6}, {:.6}]\n",
+                e.key, e.value, e.ci95[0], e.ci95[1]
+            )
+        })
+        .chain(id.pam.notes.iter().chain(&id.arm.notes).cloned())
+        .collect();
+    println!("{report}");
+    let within = |key: &str, truth: f64, rel: f64| {
+        let e = est(key);
+        assert!(
+            (e.value - truth).abs() <= rel * truth.abs(),
+            "{key}: {} against the true {truth} (allowed {} %)\n{report}",
+            e.value,
+            rel * 100.0
+        );
+        assert!(
+            e.ci95[0] <= truth && truth <= e.ci95[1],
+            "{key}: the true {truth} is outside the 95 % interval {:?}\n{report}",
+            e.ci95
+        );
+    };
+    within("arm.inertia", truth.arm.inertia, 0.03);
+    within("arm.mgl", truth.mgl(), 0.03);
+    within("arm.friction", truth.arm.friction, 0.15);
+    within("pam.force_scale", 0.85, 0.05);
+    within("valve.time_constant", truth.valve.time_constant, 0.05);
+    within("pam.tendon_stiffness", 4.0e5, 0.20);
+    let lax = est("pam.laxity");
+    assert!(
+        (lax.value - 0.005).abs() <= 0.001,
+        "laxity {}\n{report}",
+        lax.value
+    );
+    assert!(
+        lax.ci95[0] <= 0.005 && 0.005 <= lax.ci95[1],
+        "{:?}\n{report}",
+        lax.ci95
+    );
+    // The true arm has no Coulomb friction.
+    let c = &id.arm.coulomb;
+    assert!(
+        c.ci95[0] <= 0.0 && 0.0 <= c.ci95[1],
+        "Coulomb friction {c:?}"
+    );
+
+    // Validation on a second run: the identified model predicts it better than the nominal.
+    let second = excitation_run(&truth, &nominal, 12);
+    let v_id = validate(&id.model, &second, 1.0).unwrap();
+    let v_nom = validate(&nominal, &second, 1.0).unwrap();
+    println!(
+        "validation, 1 s windows: identified RMS {:.4} rad (max {:.4}), nominal RMS {:.4} rad (max {:.4})",
+        v_id.angle_rms, v_id.angle_max, v_nom.angle_rms, v_nom.angle_max
+    );
+    assert!(
+        v_id.angle_rms < 0.5 * v_nom.angle_rms,
+        "{v_id:?} vs {v_nom:?}"
+    );
+    assert!(v_id.force_rms < 0.5 * v_nom.force_rms);
+}
+
+#[test]
+fn an_arm_that_never_moved_is_refused_naming_what_is_missing() {
+    let nominal = ModelParams::default();
+    let n = 5000;
+    let r = Record {
+        dt: nominal.dt,
+        theta: vec![0.8; n],
+        pressure: (0..n).map(|k| 0.2 + 0.2 * ((k / 500) % 2) as f64).collect(),
+        pressure_command: (0..n).map(|k| 0.2 + 0.2 * ((k / 500) % 2) as f64).collect(),
+        force: vec![800.0; n],
+        pam_torque: vec![20.0; n],
+        motor_torque: vec![-8.0; n],
+    };
+    match identify(&r, &nominal, &IdentifySettings::default()) {
+        Err(IdentifyError::RankDeficient { parameters, .. }) => {
+            assert!(!parameters.is_empty(), "no parameter named");
+        }
+        other => panic!("expected a rank-deficient fit, got {other:?}"),
+    }
+}
+
+#[test]
+fn a_motor_torque_of_the_wrong_sign_is_a_poor_fit() {
+    let nominal = ModelParams::default();
+    let mut run = excitation_run(&true_arm(), &nominal, 13);
+    for u in &mut run.motor_torque {
+        *u = -*u;
+    }
+    let err = identify(&run, &nominal, &IdentifySettings::default()).unwrap_err();
+    assert!(matches!(err, IdentifyError::PoorFit { .. }), "{err:?}");
+    assert!(err.to_string().contains("motor torque"), "{err}");
+}
+
+#[test]
+fn torques_of_the_wrong_sign_give_a_negative_inertia_named() {
+    let nominal = ModelParams::default();
+    let mut run = excitation_run(&true_arm(), &nominal, 13);
+    for (u, p) in run.motor_torque.iter_mut().zip(&mut run.pam_torque) {
+        *u = -*u;
+        *p = -*p;
+    }
+    let err = identify(&run, &nominal, &IdentifySettings::default()).unwrap_err();
+    assert!(matches!(err, IdentifyError::NonPhysical { .. }), "{err:?}");
+    assert!(err.to_string().contains("arm.inertia"), "{err}");
+}
+
+#[test]
+fn a_record_with_a_hole_is_refused_naming_the_column() {
+    let nominal = ModelParams::default();
+    let mut run = excitation_run(&true_arm(), &nominal, 14);
+    run.force[100] = f64::NAN;
+    let err = identify(&run, &nominal, &IdentifySettings::default()).unwrap_err();
+    assert!(
+        err.to_string().contains("force") && err.to_string().contains("100"),
+        "{err}"
+    );
+}
