@@ -6,6 +6,8 @@
 #   with ROS 2:    ros2 launch pe_hybrid pe_arm.launch.yaml lockstep:=true
 #   without ROS 2: target/release/pe_launch launch_scripts/pe_arm.launch.yaml lockstep:=true
 # record:=true also records every suite topic (bag:=DIR, bag_storage:=mcap|sqlite3).
+# model:=FILE gives every node the model in FILE (params/model.yaml's keys, e.g. what
+# pe_identify wrote); sim_model:=FILE makes the simulated arm follow another model.
 # Over two machines: side:=robot on the arm's computer (bridge, controllers, emulator),
 # side:=workstation record:=true on the other (planner, recorder); README "Two machines".
 launch:
@@ -37,6 +39,14 @@ launch:
 - arg:
     name: lockstep_params
     default: "$(find-pkg-share pe_hybrid)/params/pe_arm_lockstep.yaml"
+- arg:
+    name: model
+    default: ""
+    description: "a model file in params/model.yaml's keys for every node (pe_identify's output); empty: the built-in model (= params/model.yaml)"
+- arg:
+    name: sim_model
+    default: ""
+    description: "plant:=sim: the simulated arm's own model file (an arm that is not the model, e.g. params/arms/mismatched.yaml)"
 - arg:
     name: record
     default: "false"
@@ -79,6 +89,8 @@ launch:
     - {from: "$(find-pkg-share pe_hybrid)/params/plant_$(var plant).yaml"}
     - {name: lockstep, value: "$(var lockstep)"}
     - {name: board.address, value: "$(var board)"}
+    - {name: model_file, value: "$(var model)"}
+    - {name: sim_model_file, value: "$(var sim_model)"}
 - node:
     pkg: pe_hybrid
     exec: pam_converter
@@ -88,6 +100,7 @@ launch:
     param:
     - {from: "$(find-pkg-share pe_hybrid)/params/pe_arm.yaml"}
     - {from: "$(var lockstep_params)"}
+    - {name: model_file, value: "$(var model)"}
 - node:
     pkg: pe_hybrid
     exec: motor_stabilizer
@@ -97,6 +110,7 @@ launch:
     param:
     - {from: "$(find-pkg-share pe_hybrid)/params/pe_arm.yaml"}
     - {from: "$(var lockstep_params)"}
+    - {name: model_file, value: "$(var model)"}
 - node:
     pkg: pe_hybrid
     exec: planner
@@ -106,3 +120,4 @@ launch:
     param:
     - {from: "$(find-pkg-share pe_hybrid)/params/pe_arm.yaml"}
     - {from: "$(var lockstep_params)"}
+    - {name: model_file, value: "$(var model)"}

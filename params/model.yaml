@@ -1,4 +1,4 @@
-# The PE hybrid arm model: MODEL.md section 2. Every node and `pe_plan` reads these keys.
+# The PE hybrid arm model: docs/model.md §2. Every node and `pe_plan` reads these keys.
 # SI units: m, kg, s, rad, N, N m; pressures in MPa.
 dt: 0.004                # sampling time [s] (Table II, 250 Hz)
 arm:

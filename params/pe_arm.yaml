@@ -1,5 +1,5 @@
 # ROS 2 parameters of the pe_hybrid suite (pass with --params-file). Every key is optional:
-# the defaults are the ones shown. The model itself (MODEL.md section 2) is under `model:`
+# the defaults are the ones shown. The model itself (docs/model.md §2) is under `model:`
 # in each node; /** gives them all the same one.
 /**:
   ros__parameters:
@@ -63,3 +63,5 @@
         pressure_std: 0.0
         force_std: 0.0
         seed: 1
+    sim_model_file: ""      # mode sim: the simulated arm's own model (params/model.yaml keys),
+                            # an arm that is not the suite's model; "" = the arm is the model

@@ -1,4 +1,4 @@
-//! The swing (eq. 21) and swing-up (eqs. 22, 23) costs (MODEL.md section 7).
+//! The swing (eq. 21) and swing-up (eqs. 22, 23) costs (docs/model.md §7).
 //!
 //! Both are one quadratic form:
 //! ```text
@@ -13,7 +13,7 @@ use crate::model::{Control, State};
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
-/// The cost weights of a task (MODEL.md section 7).
+/// The cost weights of a task (docs/model.md §7).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Weights {

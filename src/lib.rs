@@ -1,11 +1,12 @@
 //! # pe_hybrid: the ROS-free core of the pneumatic-electric hybrid actuator suite
 //!
 //! This crate holds everything that is mathematics: the arm and PAM model of
-//! "Modeling and Control of A Pneumatic-Electric Hybrid System" (see `MODEL.md` in the
-//! design folder and [`model`]), the swing and swing-up costs ([`cost`]), a
-//! control-limited iLQG solver ([`ilqg`]), an infinite-horizon LQR ([`lqr`]), the plant
+//! "Modeling and Control of A Pneumatic-Electric Hybrid System" (`docs/model.md` states
+//! every equation the code implements; see [`model`]), the swing and swing-up costs
+//! ([`cost`]), a control-limited iLQG solver ([`ilqg`]), an infinite-horizon LQR ([`lqr`]), the plant
 //! interface that the simulator and the hardware bridge share ([`plant`]), and the named
-//! task presets ([`preset`]). It knows nothing of ROS or DDS: the nodes in `nodes/` are thin
+//! task presets ([`preset`]), and the identification of the model from recorded runs
+//! ([`identify`]). It knows nothing of ROS or DDS: the nodes in `nodes/` are thin
 //! adapters around it.
 //!
 //! Units are SI everywhere (angles in radians, pressures in MPa, torques in N m).

@@ -1,5 +1,5 @@
 //! Infinite-horizon discrete LQR, and the one about the upright equilibrium that stabilizes
-//! the end of the swing-up (MODEL.md section 9: "tau_m + tau_lqr").
+//! the end of the swing-up (docs/model.md §9: "tau_m + tau_lqr").
 
 use crate::model::{Control, HybridDynamics, ModelParams, State};
 use nalgebra::{Matrix1, Matrix2, Matrix2x1, RowVector2, SMatrix, Vector2};

@@ -1,5 +1,5 @@
 //! One call from a task to a plan: build the problem, solve it, and measure the result the
-//! way MODEL.md section 7 defines (RMS tracking error, PAM share of |torque|).
+//! way docs/model.md §7 defines (RMS tracking error, PAM share of |torque|).
 //! Both `pe_plan` and the planner node use this.
 
 use crate::ilqg::{IterationInfo, Settings, Solution, SolveError, Solver, StopReason};

@@ -1,4 +1,4 @@
-//! Named task presets (`params/presets/*.yaml`), MODEL.md section 7.
+//! Named task presets (`params/presets/*.yaml`), docs/model.md §7.
 //!
 //! The shipped presets are compiled in, so `pe_plan` and the planner node work from any
 //! directory; a user's own preset file with the same keys loads the same way.

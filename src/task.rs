@@ -1,5 +1,5 @@
 //! The paper's tasks as iLQG problems: the PE hybrid dynamics (eq. 12) with the swing or
-//! swing-up cost, the valve-step bounds of MODEL.md §4 and the motor limit.
+//! swing-up cost, the valve-step bounds of docs/model.md §4 and the motor limit.
 
 use crate::cost::{TrackingCost, Weights};
 use crate::ilqg::{Bounds, Problem, StepDerivs};
@@ -31,7 +31,7 @@ pub struct TaskSpec {
     pub weights: Weights,
     /// |tau_m| <= motor_limit [N m].
     pub motor_limit: f64,
-    /// Initial state; `None` = the task's default (MODEL.md §7).
+    /// Initial state; `None` = the task's default (docs/model.md §7).
     pub initial_state: Option<State>,
 }
 

@@ -4,22 +4,25 @@
 //! its fits, 5 mm of laxity and a finite tendon stiffness, where the nominal model has
 //! neither), with sensor noise and the I/O board's quantization; then the fits.
 
-use pe_hybrid::identify::excite::{Excitation, ExciteSettings};
+use pe_hybrid::identify::excite::{run_on, Excitation, ExciteSettings};
 use pe_hybrid::identify::{identify, validate, IdentifyError, IdentifySettings, Record};
 use pe_hybrid::model::ModelParams;
+use pe_hybrid::model::TorqueLimits;
 use pe_hybrid::plant::sim::NoiseConfig;
-use pe_hybrid::plant::{Command, Plant, SimConfig, SimPlant};
+use pe_hybrid::plant::{Measurement, SimConfig, SimPlant};
 
-/// The true arm.
+/// The true arm: params/arms/mismatched.yaml.
 fn true_arm() -> ModelParams {
-    let mut m = ModelParams::default();
-    m.arm.inertia *= 1.2;
-    m.arm.friction *= 2.0;
-    m.arm.mass *= 1.1;
-    m.valve.time_constant *= 1.25;
-    m.pam.force_scale = 0.85;
-    m.pam.laxity = 0.005;
-    m.pam.tendon_stiffness = Some(4.0e5);
+    let m = ModelParams::from_yaml(include_str!("../params/arms/mismatched.yaml")).unwrap();
+    let n = ModelParams::default();
+    assert!((m.arm.inertia / n.arm.inertia - 1.2).abs() < 1e-12);
+    assert!((m.arm.friction / n.arm.friction - 2.0).abs() < 1e-12);
+    assert!((m.arm.mass / n.arm.mass - 1.1).abs() < 1e-12);
+    assert!((m.valve.time_constant / n.valve.time_constant - 1.25).abs() < 1e-12);
+    assert_eq!(
+        (m.pam.force_scale, m.pam.laxity, m.pam.tendon_stiffness),
+        (0.85, 0.005, Some(4.0e5))
+    );
     m
 }
 
@@ -30,6 +33,20 @@ const PRESSURE_COUNT: f64 = 1.7e-5;
 
 fn quantize(x: f64, q: f64) -> f64 {
     (x / q).round() * q
+}
+
+/// The I/O board's reading of a measurement: encoder, load cell and pressure sensor
+/// quantized; the PAM torque from the quantized force.
+fn board(truth: &ModelParams) -> impl FnMut(Measurement) -> Measurement {
+    let limits = TorqueLimits::new(&truth.limits);
+    let r = truth.pam.pulley_radius;
+    move |mut m| {
+        m.theta = quantize(m.theta, ANGLE_COUNT);
+        m.force = quantize(m.force, FORCE_COUNT);
+        m.pressure = quantize(m.pressure, PRESSURE_COUNT);
+        m.pam_torque = limits.saturate(r * m.force, m.theta).value;
+        m
+    }
 }
 
 /// Runs the excitation on `truth` (noise seed `seed`) and records what the bridge would.
@@ -52,33 +69,8 @@ fn excitation_run(truth: &ModelParams, nominal: &ModelParams, seed: u64) -> Reco
         ..Default::default()
     };
     let mut plant = SimPlant::new(truth, &config);
-    let dt = nominal.dt;
-    let mut r = Record {
-        dt,
-        ..Default::default()
-    };
-    let r_pulley = truth.pam.pulley_radius;
-    let limits = pe_hybrid::model::TorqueLimits::new(&truth.limits);
-    for k in 0..e.steps(dt) {
-        let m = plant.read().unwrap();
-        let theta = quantize(m.theta, ANGLE_COUNT);
-        let force = quantize(m.force, FORCE_COUNT);
-        let pam_torque = limits.saturate(r_pulley * force, theta).value;
-        let t = k as f64 * dt;
-        let cmd = Command {
-            pressure: e.pressure(t),
-            motor_torque: e.motor(t, theta, m.theta_dot, pam_torque),
-        };
-        plant.write(&cmd).unwrap();
-        r.theta.push(theta);
-        r.pressure.push(quantize(m.pressure, PRESSURE_COUNT));
-        r.pressure_command.push(cmd.pressure);
-        r.force.push(force);
-        r.pam_torque.push(pam_torque);
-        r.motor_torque.push(cmd.motor_torque);
-        plant.advance(dt).unwrap();
-    }
-    r
+    let samples = run_on(&mut plant, &e, nominal.dt, board(truth)).unwrap();
+    Record::from_samples(nominal.dt, &samples)
 }
 
 #[test]
@@ -214,4 +206,124 @@ fn a_record_with_a_hole_is_refused_naming_the_column() {
         err.to_string().contains("force") && err.to_string().contains("100"),
         "{err}"
     );
+}
+
+/// The `excite` task as the suite executes it: the plan from the hanging arm, followed by
+/// the PAM converter and the motor stabilizer (the nominal model's controllers) on the true
+/// arm; the run identifies the arm as well.
+#[test]
+fn the_excite_plan_run_by_the_controllers_from_the_hanging_arm_identifies_the_arm() {
+    use pe_hybrid::control::closed_loop;
+    use pe_hybrid::control::{MotorSettings, PamPiGains, PlannedTrajectory};
+    use pe_hybrid::identify::excite_plan::excite_plan;
+    use pe_hybrid::State;
+    let nominal = ModelParams::default();
+    let truth = true_arm();
+    let settings = ExciteSettings {
+        duration: 40.0,
+        ..Default::default()
+    };
+    let e = Excitation::new(&settings, &nominal).unwrap();
+    let plan = excite_plan(&e, &nominal, &State::new(0.0, 0.0, 0.0));
+    assert!(plan.lead_in >= 2.0 && (plan.reference[0].0).abs() < 1e-12);
+    let trajectory = PlannedTrajectory {
+        plan_id: 1,
+        start: 0.0,
+        dt: plan.dt,
+        states: plan.states.clone(),
+        controls: plan.controls.clone(),
+        gains: plan.gains.clone(),
+    };
+    let config = SimConfig {
+        noise: NoiseConfig {
+            pressure_std: 0.002,
+            force_std: 2.0,
+            velocity_std: 0.01,
+            seed: 31,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let mut plant = SimPlant::new(&truth, &config);
+    let n = plan.states.len();
+    let run = closed_loop::run(
+        &mut plant,
+        &nominal,
+        &trajectory,
+        PamPiGains::default(),
+        MotorSettings::default(),
+        n,
+    )
+    .unwrap();
+    // Within the experiment's limits, and the lead-in gentle.
+    let lead = (plan.lead_in / plan.dt) as usize;
+    let peak_lead = run[..lead]
+        .iter()
+        .map(|s| s.motor_torque.abs())
+        .fold(0.0, f64::max);
+    println!("the lead-in's motor peak: {peak_lead:.2} N m");
+    assert!(
+        peak_lead <= 30.0,
+        "the lead-in's motor peak {peak_lead} N m"
+    );
+    let worst = run
+        .iter()
+        .zip(&plan.reference)
+        .map(|(s, r)| (s.theta - r.0).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 0.3, "the arm left its set point by {worst} rad");
+    let mut record = Record {
+        dt: plan.dt,
+        ..Default::default()
+    };
+    for s in &run[lead..] {
+        record.theta.push(s.measured.theta);
+        record.pressure.push(s.measured.pressure);
+        record.pressure_command.push(s.pressure_command);
+        record.force.push(s.measured.force);
+        record.pam_torque.push(s.measured.pam_torque);
+        record.motor_torque.push(s.motor_torque);
+    }
+    let id = identify(&record, &nominal, &IdentifySettings::default()).expect("identified");
+    let get = |k: &str| id.estimates.iter().find(|e| e.key == k).unwrap().value;
+    let report: Vec<String> = id
+        .estimates
+        .iter()
+        .map(|e| format!("{} = {:.5}", e.key, e.value))
+        .collect();
+    println!("{report:?}");
+    // Every interval holds the true value.
+    for (key, t) in [
+        ("arm.inertia", truth.arm.inertia),
+        ("arm.mgl", truth.mgl()),
+        ("arm.friction", truth.arm.friction),
+        ("pam.force_scale", 0.85),
+        ("valve.time_constant", truth.valve.time_constant),
+        ("pam.laxity", 0.005),
+        ("pam.tendon_stiffness", 4.0e5),
+    ] {
+        let e = id.estimates.iter().find(|e| e.key == key).unwrap();
+        assert!(
+            e.ci95[0] <= t && t <= e.ci95[1],
+            "{key}: the true {t} is outside {:?}",
+            e.ci95
+        );
+    }
+    let rel = |a: f64, b: f64| (a / b - 1.0).abs();
+    assert!(
+        rel(get("arm.inertia"), truth.arm.inertia) <= 0.03,
+        "{report:?}"
+    );
+    assert!(rel(get("arm.mgl"), truth.mgl()) <= 0.03, "{report:?}");
+    assert!(
+        rel(get("arm.friction"), truth.arm.friction) <= 0.15,
+        "{report:?}"
+    );
+    assert!(rel(get("pam.force_scale"), 0.85) <= 0.05, "{report:?}");
+    assert!(
+        rel(get("valve.time_constant"), truth.valve.time_constant) <= 0.05,
+        "{report:?}"
+    );
+    assert!((get("pam.laxity") - 0.005).abs() <= 0.001, "{report:?}");
+    assert!(rel(get("pam.tendon_stiffness"), 4.0e5) <= 0.2, "{report:?}");
 }

@@ -1,4 +1,4 @@
-//! The paper's trends (MODEL.md section 11) reproduced by the planner with the shipped presets.
+//! The paper's trends (docs/model.md §11) reproduced by the planner with the shipped presets.
 
 use pe_hybrid::model::ModelParams;
 use pe_hybrid::plan::plan;

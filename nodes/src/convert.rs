@@ -36,6 +36,38 @@ pub fn trajectory_msg(plan: &Plan, plan_id: u64, start: Option<f64>) -> HybridTr
     }
 }
 
+/// The identification experiment's plan as a trajectory message (the planner's `excite`
+/// task): the set point is both the planned state and the reference.
+pub fn excite_msg(
+    plan: &pe_hybrid::identify::excite_plan::ExcitePlan,
+    plan_id: u64,
+    start: Option<f64>,
+) -> HybridTrajectory {
+    let n = plan.states.len();
+    let col = |f: &dyn Fn(usize) -> f64| (0..n).map(f).collect::<Vec<f64>>();
+    HybridTrajectory {
+        header: Header::at(to_time(start.unwrap_or(0.0))),
+        plan_id,
+        dt: plan.dt,
+        t: col(&|k| k as f64 * plan.dt),
+        theta: col(&|k| plan.states[k][0]),
+        theta_dot: col(&|k| plan.states[k][1]),
+        tau_pam: col(&|k| plan.states[k][2]),
+        u_pam: col(&|k| plan.controls[k][0]),
+        tau_motor: col(&|k| plan.controls[k][1]),
+        theta_ref: col(&|k| plan.reference[k].0),
+        theta_dot_ref: col(&|k| plan.reference[k].1),
+        feedback_gains: plan
+            .gains
+            .iter()
+            .flat_map(|g| {
+                let (a, b) = (g.row(0), g.row(1));
+                [a[0], a[1], a[2], b[0], b[1], b[2]]
+            })
+            .collect(),
+    }
+}
+
 /// The trajectory a controller follows, or why the message cannot be one. `None` for a
 /// plan that is not to be executed (stamp zero).
 pub fn planned_trajectory(msg: &HybridTrajectory) -> Result<Option<PlannedTrajectory>, String> {

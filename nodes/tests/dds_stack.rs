@@ -173,6 +173,7 @@ fn rss_kb() -> u64 {
 
 /// rustdds 0001: a reply of 200 KB, three loopback datagrams, reaches the client.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
 async fn a_service_reply_larger_than_a_datagram_arrives() {
     let _one = ONE_AT_A_TIME.lock().await;
     let big = "x".repeat(200_000);
@@ -188,6 +189,7 @@ async fn a_service_reply_larger_than_a_datagram_arrives() {
 /// rustdds 0002: a reliable writer with more than 8192 samples behind it keeps publishing
 /// when a new reader matches.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
 async fn a_reader_matching_after_8192_samples_stalls_no_publication() {
     let _one = ONE_AT_A_TIME.lock().await;
     let ctx = context(82);
@@ -284,6 +286,7 @@ async fn a_reader_matching_after_8192_samples_stalls_no_publication() {
 /// rustdds 0003, the reader's side (a child process, so that only its memory is measured): a
 /// keep-last-1 reader that does not take keeps one 1 MB sample, not 64.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
 async fn a_keep_last_1_reader_holds_one_sample() {
     if std::env::var("PE_DDS_STACK_CHILD").is_ok() {
         return keep_last_1_reader_child().await;
@@ -388,6 +391,7 @@ async fn keep_last_1_reader_child() {
 /// ros2-client 0001: each new client's first request, sent the instant the service is
 /// discovered, is answered.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
 async fn fifty_new_clients_each_get_their_first_reply() {
     let _one = ONE_AT_A_TIME.lock().await;
     let (_ctx, _server_node, name) = trigger_server(84, "first_reply", "ok".into());
@@ -404,6 +408,7 @@ async fn fifty_new_clients_each_get_their_first_reply() {
 
 /// rustdds 0007: the topic records of clients that came and went are forgotten.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
 async fn clients_that_leave_leave_no_topic_records() {
     let _one = ONE_AT_A_TIME.lock().await;
     let (ctx, _server_node, name) = trigger_server(85, "records", "ok".into());
@@ -438,6 +443,7 @@ async fn clients_that_leave_leave_no_topic_records() {
 /// ros2-client 0005: `wait_for_service` ends once the service is matched, even when the
 /// events telling it so were dropped because a burst of other matches filled its channel.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
 async fn a_wait_for_service_survives_a_burst_of_other_matches() {
     let _one = ONE_AT_A_TIME.lock().await;
     let topics: Vec<Name> = (0..12)

@@ -27,6 +27,7 @@ impl Suite {
             "plant_bridge" => env!("CARGO_BIN_EXE_plant_bridge"),
             "pam_converter" => env!("CARGO_BIN_EXE_pam_converter"),
             "motor_stabilizer" => env!("CARGO_BIN_EXE_motor_stabilizer"),
+            "recorder" => env!("CARGO_BIN_EXE_recorder"),
             other => panic!("no node {other}"),
         }
     }
@@ -44,12 +45,20 @@ impl Suite {
     }
 
     fn spawn(&mut self, name: &str) {
+        self.spawn_with(name, &[]);
+    }
+
+    /// Starts node `name` with `-p` overrides (`key:=value`).
+    fn spawn_with(&mut self, name: &str, overrides: &[String]) {
         let mut c = command(Self::exe(name), self.domain);
         c.arg("--ros-args")
             .arg("--params-file")
             .arg(params("pe_arm.yaml"));
         if self.lockstep {
             c.arg("--params-file").arg(params("pe_arm_lockstep.yaml"));
+        }
+        for o in overrides {
+            c.arg("-p").arg(o);
         }
         let child = c
             .stdout(Stdio::null())
@@ -68,6 +77,24 @@ impl Suite {
         let (_, mut child) = self.children.remove(i);
         child.kill().unwrap();
         child.wait().unwrap();
+    }
+}
+
+impl Suite {
+    /// Stops node `name` as Ctrl-C does (it finishes what it writes), and waits for it.
+    fn interrupt(&mut self, name: &str) {
+        let i = self
+            .children
+            .iter()
+            .position(|(n, _)| n == name)
+            .expect("running");
+        let (_, mut child) = self.children.remove(i);
+        unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+        let deadline = Instant::now() + Duration::from_secs(20);
+        while child.try_wait().unwrap().is_none() {
+            assert!(Instant::now() < deadline, "{name} did not stop on SIGINT");
+            std::thread::sleep(Duration::from_millis(50));
+        }
     }
 }
 
@@ -544,4 +571,77 @@ fn a_node_with_another_model_than_the_plant_is_named_and_commands_only_safely() 
         let _ = c.kill();
         let _ = c.wait();
     }
+}
+
+/// The identification issue end to end: the suite on an arm that is not its model
+/// (params/arms/mismatched.yaml, with sensor noise), `pe_request excite` from the hanging
+/// arm recorded by the recorder, then `pe_identify` on the bag.
+#[test]
+#[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
+fn an_excitation_run_through_the_suite_identifies_an_arm_that_is_not_the_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("excite");
+    let mut suite = Suite::start(37, true, &[]);
+    suite.spawn_with(
+        "recorder",
+        &[
+            format!("output:={}", bag.display()),
+            "progress_period:=60.0".into(),
+        ],
+    );
+    std::thread::sleep(Duration::from_secs(3));
+    for n in ["planner", "pam_converter", "motor_stabilizer"] {
+        suite.spawn(n);
+    }
+    suite.spawn_with(
+        "plant_bridge",
+        &[
+            format!("sim_model_file:={}", params("arms/mismatched.yaml")),
+            "sim.noise.pressure_std:=0.002".into(),
+            "sim.noise.force_std:=2.0".into(),
+            "sim.noise.velocity_std:=0.01".into(),
+        ],
+    );
+    let r = request(37, &["excite", "--duration", "30"]);
+    assert_eq!(r["success"], true, "{r}");
+    let max_err = r["max_abs_error"].as_f64().unwrap();
+    assert!(
+        max_err < 0.3,
+        "the arm left the set point by {max_err} rad: {r}"
+    );
+    suite.interrupt("plant_bridge");
+    std::thread::sleep(Duration::from_secs(1));
+    for n in ["pam_converter", "motor_stabilizer", "planner"] {
+        suite.interrupt(n);
+    }
+    std::thread::sleep(Duration::from_secs(1));
+    suite.interrupt("recorder");
+    let out = dir.path().join("identified.yaml");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_pe_identify"))
+        .arg(&bag)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{log}");
+    println!("{log}");
+    let m = pe_hybrid::model::ModelParams::from_yaml(&std::fs::read_to_string(&out).unwrap())
+        .expect("the identified model loads");
+    let t = pe_hybrid::model::ModelParams::from_yaml(
+        &std::fs::read_to_string(params("arms/mismatched.yaml")).unwrap(),
+    )
+    .unwrap();
+    let rel = |a: f64, b: f64| (a / b - 1.0).abs();
+    assert!(rel(m.arm.inertia, t.arm.inertia) <= 0.03, "{log}");
+    assert!(rel(m.mgl(), t.mgl()) <= 0.03, "{log}");
+    assert!(rel(m.arm.friction, t.arm.friction) <= 0.15, "{log}");
+    assert!(rel(m.pam.force_scale, t.pam.force_scale) <= 0.05, "{log}");
+    assert!(
+        rel(m.valve.time_constant, t.valve.time_constant) <= 0.05,
+        "{log}"
+    );
+    assert!((m.pam.laxity - t.pam.laxity).abs() <= 0.001, "{log}");
+    let k = m.pam.tendon_stiffness.expect("a tendon spring found");
+    assert!(rel(k, t.pam.tendon_stiffness.unwrap()) <= 0.2, "{log}");
 }

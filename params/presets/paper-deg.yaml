@@ -1,6 +1,6 @@
 # Swing (eq. 21) with the paper's Fig. 3 weights, the angle error weighed in degrees:
 # w_p = 1e5 * (180/pi)^2 per rad^2. This is the reading that reproduces the paper's figures
-# (MODEL.md section 7).
+# (docs/model.md §7).
 name: paper-deg
 task: swing
 description: "Fig. 3 weights, angle error in degrees (w_p = 1e5 (180/pi)^2 per rad^2)"

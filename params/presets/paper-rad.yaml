@@ -1,6 +1,6 @@
 # Swing (eq. 21) with the paper's Fig. 3 weights as printed, the angle in radians. With these
 # weights the motor is too expensive and the optimizer gives up tracking at 2 and 4 Hz
-# (MODEL.md section 7).
+# (docs/model.md §7).
 name: paper-rad
 task: swing
 description: "Fig. 3 weights as printed, angle error in radians (w_p = 1e5 per rad^2)"

@@ -5,7 +5,7 @@
 use super::{MotorController, MotorSettings, PamController, PamPiGains, PlannedTrajectory};
 use crate::lqr::LqrError;
 use crate::model::{HybridDynamics, ModelParams, State};
-use crate::plant::{Command, Plant, PlantError};
+use crate::plant::{Command, Measurement, Plant, PlantError};
 
 /// One step of a closed-loop run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -16,6 +16,8 @@ pub struct LoopSample {
     pub pam_torque: f64,
     pub pressure_command: f64,
     pub motor_torque: f64,
+    /// Everything the sensors gave this step.
+    pub measured: Measurement,
 }
 
 /// Runs `plan` (starting at plant time `plan.start`) on `plant` for `steps` steps of `dt`.
@@ -59,6 +61,7 @@ pub fn run<P: Plant>(
             pam_torque: m.pam_torque,
             pressure_command: pressure,
             motor_torque: torque,
+            measured: m,
         });
         plant.advance(dt)?;
     }

@@ -1,5 +1,5 @@
 //! The identification experiment: what the arm is made to do so that every fit has what
-//! it needs (docs/model.md §9).
+//! it needs (docs/model.md §10).
 //!
 //! - The motor holds the arm near a set point that sweeps the PAM's working range in a
 //!   chirp (0.2 Hz rising to `chirp_end_hz`), so that velocity and acceleration are rich
@@ -16,6 +16,7 @@
 
 use crate::model::params::{check_non_negative, check_positive, check_range};
 use crate::model::{ModelParams, ParamError};
+use crate::plant::{Command, Measurement, Plant, PlantError};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -205,24 +206,63 @@ impl Excitation {
         p.clamp(self.s.pressure_min, self.s.pressure_max)
     }
 
-    /// The motor command at time `t`, from the measured angle, velocity and PAM torque.
-    pub fn motor(&self, t: f64, theta: f64, theta_dot: f64, pam_torque: f64) -> f64 {
-        let (sp, spd) = self.set_point(t);
-        let gravity = -self.gravity_sign * self.mgl * sp.sin();
+    /// The multisine at time `t` [N m] (faded in and out with the set point's chirp).
+    pub fn multisine(&self, t: f64) -> f64 {
         let (fade, _) = fade(t, self.s.duration, 2.0);
-        let ms: f64 = self
-            .sines
+        self.sines
             .iter()
             .map(|(f, ph)| (2.0 * PI * f * t + ph).sin())
             .sum::<f64>()
             * self.s.multisine
             / SINES as f64
-            * fade;
+            * fade
+    }
+
+    /// The motor command at time `t`, from the measured angle, velocity and PAM torque.
+    pub fn motor(&self, t: f64, theta: f64, theta_dot: f64, pam_torque: f64) -> f64 {
+        let (sp, spd) = self.set_point(t);
+        let gravity = -self.gravity_sign * self.mgl * sp.sin();
+        let ms = self.multisine(t);
         let u = self.s.stiffness * (sp - theta) + self.s.damping * (spd - theta_dot) + gravity
             - pam_torque
             + ms;
         u.clamp(-self.s.motor_limit, self.s.motor_limit)
     }
+}
+
+/// One period of a run: what the sensors gave, and the command sent for the next period.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    pub measured: Measurement,
+    pub command: Command,
+}
+
+/// Runs the experiment on `plant` for its whole duration at period `dt`. `sensor` turns
+/// each measurement into what the controllers see (quantization, a calibration), and the
+/// motor law uses that.
+pub fn run_on<P: Plant>(
+    plant: &mut P,
+    excitation: &Excitation,
+    dt: f64,
+    mut sensor: impl FnMut(Measurement) -> Measurement,
+) -> Result<Vec<Sample>, PlantError> {
+    let n = excitation.steps(dt);
+    let mut out = Vec::with_capacity(n);
+    for k in 0..n {
+        let m = sensor(plant.read()?);
+        let t = k as f64 * dt;
+        let command = Command {
+            pressure: excitation.pressure(t),
+            motor_torque: excitation.motor(t, m.theta, m.theta_dot, m.pam_torque),
+        };
+        plant.write(&command)?;
+        plant.advance(dt)?;
+        out.push(Sample {
+            measured: m,
+            command,
+        });
+    }
+    Ok(out)
 }
 
 /// A smooth fade-in over `ramp` seconds at the start and fade-out at the end, and its rate.

@@ -1,4 +1,4 @@
-//! Identification of the arm model from recorded runs (docs/model.md §9): the PAM map's
+//! Identification of the arm model from recorded runs (docs/model.md §10): the PAM map's
 //! force scale, laxity, tendon stiffness and pressure offset from the load cell; the arm's
 //! inertia, viscous friction and `m g l` (and Coulomb friction, reported) from the equation
 //! of motion; the valve's time constant from the pressure response. Every fit is least
@@ -12,6 +12,7 @@
 
 pub mod arm_fit;
 pub mod excite;
+pub mod excite_plan;
 pub mod filter;
 pub mod lsq;
 pub mod pam_fit;
@@ -142,6 +143,24 @@ impl Record {
             ("pam_torque", &self.pam_torque),
             ("motor_torque", &self.motor_torque),
         ]
+    }
+
+    /// The record of a run: row k is sample k's measurement with the command it answered
+    /// (applied over `[k, k+1]`).
+    pub fn from_samples(dt: f64, samples: &[excite::Sample]) -> Record {
+        let mut r = Record {
+            dt,
+            ..Default::default()
+        };
+        for s in samples {
+            r.theta.push(s.measured.theta);
+            r.pressure.push(s.measured.pressure);
+            r.pressure_command.push(s.command.pressure);
+            r.force.push(s.measured.force);
+            r.pam_torque.push(s.measured.pam_torque);
+            r.motor_torque.push(s.command.motor_torque);
+        }
+        r
     }
 
     /// Rows `from..to` as a record of their own.

@@ -13,7 +13,8 @@
 //! would otherwise bias the estimates, as noise in a regressor does. Rows with a slack wire, or a contraction outside the fits' range,
 //! carry no information on the map and are left out (the selection is redone as the
 //! estimate moves). A pressure offset or a tendon spring that the data do not call for (its
-//! interval contains zero) is dropped, and the fit repeated without it.
+//! interval contains zero; for the offset, also one under [`MIN_OFFSET`]) is dropped, and
+//! the fit repeated without it.
 
 use super::filter::zero_phase_lowpass;
 use super::{lsq, require_positive, Estimate, IdentifyError, IdentifySettings, Record};
@@ -65,6 +66,11 @@ struct Solution {
     rows: usize,
 }
 
+/// The smallest pressure offset worth a parameter [MPa]: a third of a percent of the
+/// regulator's range, about the pressure sensor's noise. A smaller one that the fit calls
+/// significant is more likely the other parameters' correlated error than an offset.
+pub const MIN_OFFSET: f64 = 0.002;
+
 const NAMES: [&str; 4] = [
     "pam.force_scale",
     "pam.laxity",
@@ -89,9 +95,10 @@ pub fn fit(
         let mut changed = false;
         if let Some(i) = idx("pam.pressure_offset") {
             let (v, s) = (sol.q[3], sol.fit.std(i));
-            if v.abs() < lsq::Z95 * s {
+            if v.abs() < (lsq::Z95 * s).max(MIN_OFFSET) {
                 notes.push(format!(
-                    "pressure offset {v:.4} +- {:.4} MPa is not significant: none fitted",
+                    "pressure offset {v:.4} +- {:.4} MPa is not significant, or under \
+                     {MIN_OFFSET} MPa: none fitted",
                     lsq::Z95 * s
                 ));
                 free.offset = false;

@@ -1,4 +1,4 @@
-//! Control-limited iLQG (MODEL.md section 8; Tassa, Mansard and Todorov, "Control-limited
+//! Control-limited iLQG (docs/model.md §8; Tassa, Mansard and Todorov, "Control-limited
 //! differential dynamic programming", 2014), on fixed-size nalgebra types.
 //!
 //! - [`problem`]: what the solver sees (dynamics, costs, state-dependent control bounds).

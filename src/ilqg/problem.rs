@@ -3,7 +3,7 @@
 use nalgebra::{SMatrix, SVector};
 
 /// Box bounds on the controls at one state, with their gradients in x. The gradients give a
-/// clamped control its feedback row (MODEL.md §8): a control held at a state-dependent bound
+/// clamped control its feedback row (docs/model.md §8): a control held at a state-dependent bound
 /// follows the bound, `du = d_bound/dx dx`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Bounds<const NX: usize, const NU: usize> {

@@ -13,7 +13,7 @@ pub enum Regularization {
     State,
 }
 
-/// The feedback row a control gets while it is held at a bound (MODEL.md §8).
+/// The feedback row a control gets while it is held at a bound (docs/model.md §8).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum BoundFeedback {

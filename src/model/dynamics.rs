@@ -1,4 +1,4 @@
-//! The planner's discrete dynamics, eq. (12) (MODEL.md section 6), with analytic derivatives.
+//! The planner's discrete dynamics, eq. (12) (docs/model.md §6), with analytic derivatives.
 //!
 //! ```text
 //! d[k]           = sat(tau_p[k] + beta*u1[k], theta[k])
@@ -12,7 +12,7 @@ use super::params::{ModelParams, PamTorqueTiming};
 use super::{Control, State};
 use nalgebra::{Matrix3, Matrix3x2, RowVector3};
 
-/// The bounds on the valve step u1 at a state, with their gradients in x (MODEL.md §4):
+/// The bounds on the valve step u1 at a state, with their gradients in x (docs/model.md §4):
 /// `-tau_p <= u1 <= tau_max(theta) - tau_p`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ValveStepBounds {

@@ -1,4 +1,4 @@
-//! The PAM torque limit and saturation, eq. (11) (MODEL.md section 5).
+//! The PAM torque limit and saturation, eq. (11) (docs/model.md §5).
 
 use super::params::LimitParams;
 

@@ -1,4 +1,4 @@
-//! The PE hybrid arm model (MODEL.md sections 1-6).
+//! The PE hybrid arm model (docs/model.md §1-§6).
 //!
 //! - [`params`]: the typed, validated model parameters (`params/model.yaml`).
 //! - [`pam`]: the PAM force map, forward (eq. 2) and inverse (eq. 6), with laxity and tendon spring.

@@ -1,4 +1,4 @@
-//! The PAM force map (MODEL.md section 3): contraction, tendon spring, the forward model
+//! The PAM force map (docs/model.md §3): contraction, tendon spring, the forward model
 //! eq. (2), its inverse eq. (6), and the torque r F.
 //!
 //! Every function that can leave the fitted range clamps and says so in a [`ClampFlags`];
@@ -118,7 +118,7 @@ impl PamMap {
     }
 
     /// Eq. (2) without any clamping: the force at pressure `pressure` and contraction `alpha`,
-    /// times `force_scale`, at `pressure - pressure_offset` (MODEL.md §3).
+    /// times `force_scale`, at `pressure - pressure_offset` (docs/model.md §3).
     #[inline]
     pub fn force_unclamped(&self, pressure: f64, alpha: f64) -> f64 {
         let (fl, fu) = (self.p.fit_lower.eval(alpha), self.p.fit_upper.eval(alpha));

@@ -1,4 +1,4 @@
-//! Typed model parameters with documented defaults (MODEL.md section 2).
+//! Typed model parameters with documented defaults (docs/model.md §2).
 //!
 //! Loaded from `params/model.yaml` (or any YAML with the same keys); unknown keys are an
 //! error, and [`ModelParams::validate`] names the offending key and its allowed range.
@@ -193,7 +193,7 @@ impl Default for PamParams {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum ValveDiscretization {
-    /// `beta = 1 - exp(-dt/C)`: the exact discretization of a first-order lag (MODEL.md §4).
+    /// `beta = 1 - exp(-dt/C)`: the exact discretization of a first-order lag (docs/model.md §4).
     #[default]
     Exact,
     /// `beta = 1 - exp(+dt/C)`: the paper's printed B_state (a typo; beta < 0).
@@ -246,7 +246,7 @@ impl Default for LimitParams {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum GravitySign {
-    /// `-m g l sin(theta)`: restoring, theta = 0 hanging (MODEL.md §1).
+    /// `-m g l sin(theta)`: restoring, theta = 0 hanging (docs/model.md §1).
     #[default]
     Restoring,
     /// `+m g l sin(theta)`: as the paper prints H_extra.
@@ -264,7 +264,7 @@ pub enum PamTorqueTiming {
     BeforeValveUpdate,
 }
 
-/// The readings MODEL.md fixes where the paper is ambiguous; each can be switched back.
+/// The readings docs/model.md fixes where the paper is ambiguous; each can be switched back.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct Conventions {

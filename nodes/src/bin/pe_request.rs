@@ -5,6 +5,7 @@
 //! ```text
 //! pe_request swing --freq 2 [--preset P] [--duration T] [--no-execute] [--json] [--ros-args ...]
 //! pe_request swing-up [--hold 2] [--json]
+//! pe_request excite [--duration 40] [--center 0.8] [--sweep 0.3] [--chirp-end 1]
 //! ```
 
 use clap::{Parser, Subcommand};
@@ -72,6 +73,20 @@ enum Task {
         #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
         target_angle: f64,
     },
+    /// The identification experiment (record it, then `pe_identify BAG --out FILE`): a
+    /// lead-in to the centre, then a chirp of the set point with a motor multisine and PAM
+    /// pressure steps and ramps. Duration default 40 s.
+    Excite {
+        /// The set point's centre [rad] (0 = 0.8).
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        center: f64,
+        /// The set point's half range [rad] (0 = 0.3).
+        #[arg(long, default_value_t = 0.0)]
+        sweep: f64,
+        /// The chirp's last frequency [Hz] (0 = 1).
+        #[arg(long, default_value_t = 0.0)]
+        chirp_end: f64,
+    },
 }
 
 #[derive(Debug, Default, Serialize)]
@@ -122,6 +137,7 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
     let (task, is_swing_up) = match &cli.task {
         Task::Swing { .. } => ("swing", false),
         Task::SwingUp { .. } => ("swing_up", true),
+        Task::Excite { .. } => ("excite", false),
     };
     let mut req = PlanTrajectoryRequest {
         task: task.into(),
@@ -141,6 +157,15 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
             req.offset = offset;
         }
         Task::SwingUp { target_angle } => req.target_angle = target_angle,
+        Task::Excite {
+            center,
+            sweep,
+            chirp_end,
+        } => {
+            req.offset = center;
+            req.amplitude = sweep;
+            req.frequency = chirp_end;
+        }
     }
     let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(cli.timeout);
     let timeout = |what: &str| NodeError::Runtime(format!("timed out waiting for {what}"));

@@ -1,5 +1,5 @@
 //! The PAM pressure converter node: each control period, the pressure for the planned PAM
-//! torque (MODEL.md eq. 6 at the measured angle, laxity and tendon spring included) plus a
+//! torque (docs/model.md §3, eq. 6 at the measured angle, laxity and tendon spring included) plus a
 //! PI loop on the load cell's torque, clamped to the regulator range; vented with no plan.
 
 use super::control_loop::{self, ArmSample, ControlLaw, ControllerParams};

@@ -4,12 +4,14 @@
 //! `execute_lead` seconds after the latest joint state, on the plant's clock.
 
 use super::{shutdown_signal, NodeError};
-use crate::convert::trajectory_msg;
+use crate::convert::{excite_msg, trajectory_msg};
 use crate::ros::params::NodeParams;
-use crate::ros::time::to_seconds;
+use crate::ros::time::{to_seconds, to_time};
 use crate::ros::{qos, RosNode};
 use crate::topics;
 use futures::{FutureExt, StreamExt};
+use pe_hybrid::identify::excite::{Excitation, ExciteSettings};
+use pe_hybrid::identify::excite_plan::excite_plan;
 use pe_hybrid::model::ModelParams;
 use pe_hybrid::plan::plan;
 use pe_hybrid::preset::{Overrides, Preset, TaskType};
@@ -105,17 +107,74 @@ fn finite_non_negative(field: &str, v: f64) -> Result<Option<f64>, String> {
     }
 }
 
-/// Checks a request and turns it into the preset and overrides to plan with.
-pub fn interpret(
+/// What a request asks for, checked.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Request {
+    /// An iLQG plan of a preset, with overrides.
+    Plan(Box<(Preset, Overrides)>),
+    /// The identification experiment (docs/model.md §10).
+    Excite(ExciteSettings),
+}
+
+/// The longest excitation a request may ask for [s].
+pub const MAX_EXCITE_DURATION: f64 = 120.0;
+
+/// The excitation a request asks for: `duration` (default 40 s), `offset` = the set
+/// point's centre, `amplitude` = its half range, `frequency` = the chirp's last frequency
+/// (0 = the defaults).
+fn interpret_excite(
     req: &PlanTrajectoryRequest,
-    params: &PlannerParams,
-) -> Result<(Preset, Overrides), String> {
+    model: &ModelParams,
+) -> Result<ExciteSettings, String> {
+    if !req.preset.is_empty() {
+        return Err(format!(
+            "`preset` = {:?}: the excite task takes no preset",
+            req.preset
+        ));
+    }
+    if !req.offset.is_finite() {
+        return Err(format!("`offset` = {} must be finite", req.offset));
+    }
+    let mut s = ExciteSettings {
+        duration: 40.0,
+        ..Default::default()
+    };
+    if let Some(d) = finite_non_negative("duration", req.duration)? {
+        if d > MAX_EXCITE_DURATION {
+            return Err(format!(
+                "`duration` = {d} s is over the excite task's maximum of {MAX_EXCITE_DURATION} s"
+            ));
+        }
+        s.duration = d;
+    }
+    if req.offset != 0.0 {
+        s.center = req.offset;
+    }
+    if let Some(a) = finite_non_negative("amplitude", req.amplitude)? {
+        s.sweep = a;
+    }
+    if let Some(f) = finite_non_negative("frequency", req.frequency)? {
+        s.chirp_end_hz = f;
+    }
+    s.validate(model).map_err(|e| {
+        e.to_string()
+            .replace("excite.duration", "`duration`")
+            .replace("excite.center", "`offset`")
+            .replace("excite.sweep", "`amplitude`")
+            .replace("excite.chirp_end_hz", "`frequency`")
+    })?;
+    Ok(s)
+}
+
+/// Checks a request and turns it into what to plan.
+pub fn interpret(req: &PlanTrajectoryRequest, params: &PlannerParams) -> Result<Request, String> {
     let task = match req.task.as_str() {
         "swing" => TaskType::Swing,
         "swing_up" => TaskType::SwingUp,
+        "excite" => return interpret_excite(req, &params.model).map(Request::Excite),
         other => {
             return Err(format!(
-                "`task` = \"{other}\" is unknown: use \"swing\" or \"swing_up\""
+                "`task` = \"{other}\" is unknown: use \"swing\", \"swing_up\" or \"excite\""
             ))
         }
     };
@@ -168,7 +227,65 @@ pub fn interpret(
     };
     // The preset's own range checks, naming the field.
     preset.to_spec(&overrides).map_err(|e| format!("{e}"))?;
-    Ok((preset, overrides))
+    Ok(Request::Plan(Box::new((preset, overrides))))
+}
+
+/// A solved request: the trajectory to publish and what the reply and the log say of it.
+struct Solved {
+    msg: HybridTrajectory,
+    what: String,
+    n_steps: usize,
+    cost: f64,
+    iterations: usize,
+    solve_ms: f64,
+    converged: bool,
+    stop: String,
+}
+
+/// Solves `request` from `x0` (the arm's state when it is to be executed) on `model`
+/// (blocking: run it off the executor). The message is stamped by the caller.
+fn solve(request: &Request, x0: Option<State>, model: &ModelParams) -> Result<Solved, String> {
+    match request {
+        Request::Plan(p) => {
+            let (preset, overrides) = &**p;
+            let mut spec = preset.to_spec(overrides).expect("checked by interpret");
+            if let Some(x) = x0 {
+                spec.initial_state = Some(x);
+            }
+            let p =
+                plan(model, &spec, &preset.solver, |_| {}).map_err(|e| format!("solver: {e}"))?;
+            let m = p.metrics;
+            Ok(Solved {
+                msg: trajectory_msg(&p, 0, None),
+                what: format!("{} with preset {}", preset.task.name(), preset.name),
+                n_steps: p.solution.controls.len(),
+                cost: m.cost,
+                iterations: m.iterations,
+                solve_ms: m.solve_ms,
+                converged: m.stop.converged(),
+                stop: format!("{:?}", m.stop),
+            })
+        }
+        Request::Excite(settings) => {
+            let t = Instant::now();
+            let e = Excitation::new(settings, model).map_err(|e| e.to_string())?;
+            let x = x0.unwrap_or(State::new(settings.center, 0.0, 0.0));
+            let p = excite_plan(&e, model, &x);
+            Ok(Solved {
+                msg: excite_msg(&p, 0, None),
+                what: format!(
+                    "excite for {} s after a {:.1} s lead-in (centre {} rad, sweep {} rad, chirp to {} Hz)",
+                    settings.duration, p.lead_in, settings.center, settings.sweep, settings.chirp_end_hz
+                ),
+                n_steps: p.states.len(),
+                cost: 0.0,
+                iterations: 0,
+                solve_ms: t.elapsed().as_secs_f64() * 1e3,
+                converged: true,
+                stop: "Excitation".into(),
+            })
+        }
+    }
 }
 
 fn failure(message: String) -> PlanTrajectoryResponse {
@@ -275,7 +392,7 @@ pub async fn run() -> Result<(), NodeError> {
                         diag.report(DiagnosticStatus::WARN, &format!("rejected request: {message}"), &[], arm.map_or(0.0, |a| a.stamp));
                         failure(message)
                     }
-                    Ok((preset, overrides)) => {
+                    Ok(request) => {
                         let fresh = arm.filter(|a| a.received.elapsed().as_secs_f64() <= params.state_timeout);
                         if let (true, Some(d)) = (req.execute, &mismatch) {
                             let message = format!("cannot execute: the planner's model differs from the plant bridge's ({d})");
@@ -294,14 +411,14 @@ pub async fn run() -> Result<(), NodeError> {
                             log.warn(&message);
                             failure(message)
                         } else {
-                            let mut spec = preset.to_spec(&overrides).expect("checked by interpret");
                             // Plan from where the arm is when it will execute.
-                            if let (true, Some(a)) = (req.execute, fresh) {
-                                spec.initial_state = Some(State::new(a.theta, a.theta_dot, a.pam_torque.max(0.0)));
-                            }
+                            let x0 = if req.execute {
+                                fresh.map(|a| State::new(a.theta, a.theta_dot, a.pam_torque.max(0.0)))
+                            } else {
+                                None
+                            };
                             let model = params.model;
-                            let settings = preset.solver;
-                            let solved = tokio::task::spawn_blocking(move || plan(&model, &spec, &settings, |_| {})).await;
+                            let solved = tokio::task::spawn_blocking(move || solve(&request, x0, &model)).await;
                             match solved {
                                 Ok(Ok(p)) => {
                                     next_id += 1;
@@ -314,36 +431,37 @@ pub async fn run() -> Result<(), NodeError> {
                                     }
                                     let latest = arm.map(|a| a.stamp);
                                     let start = if req.execute { latest.map(|s| s + params.execute_lead) } else { None };
-                                    let msg = trajectory_msg(&p, next_id, start);
-                                    let m = p.metrics;
+                                    let mut msg = p.msg;
+                                    msg.plan_id = next_id;
+                                    msg.header = Header::at(to_time(start.unwrap_or(0.0)));
                                     // The trajectory goes out first, on the topic; the reply stays small.
                                     match traj_pub.async_publish(msg).await {
                                         Err(e) => failure(format!("could not publish the trajectory: {e:?}")),
                                         Ok(()) => {
                                             let message = format!(
-                                                "{} with preset {}: {} steps, cost {:.6e}, {} iterations, {:.1} ms, {:?}{}",
-                                                preset.task.name(), preset.name, p.solution.controls.len(), m.cost, m.iterations, m.solve_ms, m.stop,
+                                                "{}: {} steps, cost {:.6e}, {} iterations, {:.1} ms, {}{}",
+                                                p.what, p.n_steps, p.cost, p.iterations, p.solve_ms, p.stop,
                                                 start.map_or(String::new(), |s| format!(", executing at t = {s:.3} s")));
                                             log.info(&message);
                                             diag.report(
-                                                if m.stop.converged() { DiagnosticStatus::OK } else { DiagnosticStatus::WARN },
-                                                if m.stop.converged() { "last plan converged" } else { "last plan did not converge" },
-                                                &[("plan_id", next_id.to_string()), ("cost", format!("{:.6e}", m.cost)),
-                                                  ("iterations", m.iterations.to_string()), ("stop", format!("{:?}", m.stop))],
+                                                if p.converged { DiagnosticStatus::OK } else { DiagnosticStatus::WARN },
+                                                if p.converged { "last plan converged" } else { "last plan did not converge" },
+                                                &[("plan_id", next_id.to_string()), ("cost", format!("{:.6e}", p.cost)),
+                                                  ("iterations", p.iterations.to_string()), ("stop", p.stop.clone())],
                                                 fresh.map_or(0.0, |a| a.stamp));
                                             PlanTrajectoryResponse {
                                                 success: true,
                                                 message,
                                                 plan_id: next_id,
-                                                cost: m.cost,
-                                                iterations: m.iterations as u32,
-                                                solve_time: m.solve_ms * 1e-3,
-                                                n_steps: p.solution.controls.len() as u32,
+                                                cost: p.cost,
+                                                iterations: p.iterations as u32,
+                                                solve_time: p.solve_ms * 1e-3,
+                                                n_steps: p.n_steps as u32,
                                             }
                                         }
                                     }
                                 }
-                                Ok(Err(e)) => failure(format!("solver: {e}")),
+                                Ok(Err(e)) => failure(e),
                                 Err(e) => failure(format!("solver task failed: {e}")),
                             }
                         }
@@ -376,6 +494,10 @@ mod tests {
         let p = PlannerParams::default();
         assert!(interpret(&req("swing"), &p).is_ok());
         assert!(interpret(&req("swing_up"), &p).is_ok());
+        assert!(matches!(
+            interpret(&req("excite"), &p),
+            Ok(Request::Excite(ExciteSettings { duration: 40.0, .. }))
+        ));
         let cases = [
             (req("jump"), "`task`"),
             (
@@ -426,6 +548,34 @@ mod tests {
                     ..req("swing_up")
                 },
                 "`target_angle`",
+            ),
+            (
+                PlanTrajectoryRequest {
+                    preset: "paper-deg".into(),
+                    ..req("excite")
+                },
+                "`preset`",
+            ),
+            (
+                PlanTrajectoryRequest {
+                    duration: 500.0,
+                    ..req("excite")
+                },
+                "`duration`",
+            ),
+            (
+                PlanTrajectoryRequest {
+                    amplitude: f64::NAN,
+                    ..req("excite")
+                },
+                "`amplitude`",
+            ),
+            (
+                PlanTrajectoryRequest {
+                    frequency: 9.0,
+                    ..req("excite")
+                },
+                "`frequency`",
             ),
         ];
         for (r, field) in cases {

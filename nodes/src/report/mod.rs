@@ -2,6 +2,8 @@
 
 pub mod bag_series;
 pub mod csv;
+pub mod identify_bag;
+pub mod identify_plot;
 pub mod plot;
 pub mod summary;
 

@@ -92,9 +92,9 @@ fn finite_runs(t: &[f64], ys: &[f64]) -> Vec<Vec<(f64, f64)>> {
     runs
 }
 
-type Line<'a> = (&'a str, &'a [f64], RGBColor, bool);
+pub(crate) type Line<'a> = (&'a str, &'a [f64], RGBColor, bool);
 
-fn panel<DB: DrawingBackend>(
+pub(crate) fn panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     t: &[f64],
     y_label: &str,

@@ -296,6 +296,10 @@ pub fn load<P: NodeParams>(
     node: &str,
 ) -> Result<(P, Flat), ParamError> {
     let mut flat = defaults::<P>();
+    // `model_file`: the model from a file in params/model.yaml's keys, for every node that
+    // has a `model` block (read at start-up; it replaces the whole block).
+    let has_model = flat.contains_key("model.dt");
+    let mut model_file: Option<(String, String)> = None;
     for path in files {
         let text = std::fs::read_to_string(path).map_err(|e| ParamError::File {
             path: path.display().to_string(),
@@ -307,12 +311,20 @@ pub fn load<P: NodeParams>(
                 if k == "use_sim_time" {
                     continue; // ros2-client's own parameter
                 }
+                if k == "model_file" && has_model {
+                    model_file = Some((value_text(&v), origin.clone()));
+                    continue;
+                }
                 overlay(&mut flat, &k, v, &origin)?;
             }
         }
     }
     for (k, raw) in overrides {
         if k == "use_sim_time" {
+            continue;
+        }
+        if k == "model_file" && has_model {
+            model_file = Some((raw.clone(), " (from -p)".into()));
             continue;
         }
         let v: Value = serde_yaml::from_str(raw).unwrap_or(Value::String(raw.clone()));
@@ -322,8 +334,40 @@ pub fn load<P: NodeParams>(
             overlay(&mut flat, &lk, lv, " (from -p)")?;
         }
     }
+    if let Some((path, origin)) = model_file.filter(|(p, _)| !p.is_empty()) {
+        let bad = |message: String| ParamError::BadValue {
+            key: "model_file".into(),
+            origin: origin.clone(),
+            message,
+        };
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| bad(format!("{path:?}: cannot read it: {e}")))?;
+        let model = pe_hybrid::model::ModelParams::from_yaml(&text)
+            .map_err(|e| bad(format!("{path:?}: {e}")))?;
+        let mut leaves = Flat::new();
+        flatten(
+            "model",
+            &serde_yaml::to_value(model).expect("a model serializes"),
+            &mut leaves,
+        );
+        for (lk, lv) in leaves {
+            overlay(&mut flat, &lk, lv, &format!(" (in {path})"))?;
+        }
+    }
     let p = build::<P>(&flat)?;
     Ok((p, flat))
+}
+
+/// A scalar parameter value as text (a path given in a params file).
+fn value_text(v: &Value) -> String {
+    match v {
+        Value::String(s) => s.clone(),
+        Value::Null => String::new(),
+        other => serde_yaml::to_string(other)
+            .unwrap_or_default()
+            .trim()
+            .to_string(),
+    }
 }
 
 #[cfg(test)]
@@ -369,6 +413,58 @@ mod tests {
                 Err(format!("parameter `rate` = {} must be > 0", self.rate))
             }
         }
+    }
+
+    #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+    #[serde(deny_unknown_fields, default)]
+    struct WithModel {
+        rate: f64,
+        model: pe_hybrid::model::ModelParams,
+    }
+    impl NodeParams for WithModel {
+        fn validate(&self) -> Result<(), String> {
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_model_file_replaces_the_model_block() {
+        let dir = tempfile::tempdir().unwrap();
+        let arm = dir.path().join("arm.yaml");
+        std::fs::write(&arm, include_str!("../../../params/arms/mismatched.yaml")).unwrap();
+        let file = dir.path().join("p.yaml");
+        std::fs::write(
+            &file,
+            format!(
+                "/**:\n  ros__parameters:\n    model_file: {}\n",
+                arm.display()
+            ),
+        )
+        .unwrap();
+        let (p, flat) = load::<WithModel>(&[file], &[], "/pe_arm/x", "x").unwrap();
+        assert_eq!(p.model.arm.inertia, 0.9);
+        assert_eq!(p.model.pam.tendon_stiffness, Some(4.0e5));
+        assert_eq!(flat["model.arm.inertia"], Value::from(0.9));
+        // A file that is not a model is refused, naming the parameter and the key.
+        let bad = dir.path().join("bad.yaml");
+        std::fs::write(&bad, "dt: 0.004\narm: {mass: -1}\n").unwrap();
+        let err = load::<WithModel>(
+            &[],
+            &[("model_file".into(), bad.display().to_string())],
+            "/pe_arm/x",
+            "x",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("model_file") && err.contains("bad.yaml"),
+            "{err}"
+        );
+        // A node without a model has no such parameter.
+        let err = load::<P>(&[], &[("model_file".into(), "m.yaml".into())], "/x", "x")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("unknown parameter `model_file`"), "{err}");
     }
 
     #[test]

@@ -51,7 +51,14 @@ pub async fn run() -> Result<(), NodeError> {
     let dt = 1.0 / params.rate;
     match params.mode {
         PlantMode::Sim => {
-            let plant = SimPlant::new(&params.model, &params.sim);
+            let arm = params.sim_model().map_err(NodeError::Config)?;
+            if !params.sim_model_file.is_empty() {
+                rn.logger.info(&format!(
+                    "the simulated arm follows {} (the suite's model is the parameters' `model`)",
+                    params.sim_model_file
+                ));
+            }
+            let plant = SimPlant::new(&arm, &params.sim);
             run_with(rn, SimDriver::new(plant, dt, params.lockstep)).await
         }
         PlantMode::Hardware => {

@@ -77,7 +77,39 @@ pub struct PlantBridgeParams {
     pub hardware: Calibration,
     pub realtime: RealtimeParams,
     pub sim: SimConfig,
+    /// `mode: sim`: the simulated arm's own model, a file in `params/model.yaml`'s keys
+    /// (an arm that is not the model; empty: the arm is `model`). The suite block still
+    /// announces `model`, the one the controllers and the planner use.
+    pub sim_model_file: String,
     pub model: ModelParams,
+}
+
+impl PlantBridgeParams {
+    /// The model the simulated arm follows: `sim_model_file`'s, or `model`.
+    pub fn sim_model(&self) -> Result<ModelParams, String> {
+        if self.sim_model_file.is_empty() {
+            return Ok(self.model);
+        }
+        let text = std::fs::read_to_string(&self.sim_model_file).map_err(|e| {
+            format!(
+                "parameter `sim_model_file` = {:?}: cannot read it: {e}",
+                self.sim_model_file
+            )
+        })?;
+        let m = ModelParams::from_yaml(&text).map_err(|e| {
+            format!(
+                "parameter `sim_model_file` = {:?}: {e}",
+                self.sim_model_file
+            )
+        })?;
+        if (m.dt - self.model.dt).abs() > 1e-12 {
+            return Err(format!(
+                "parameter `sim_model_file` = {:?}: its dt = {} differs from `model.dt` = {}",
+                self.sim_model_file, m.dt, self.model.dt
+            ));
+        }
+        Ok(m)
+    }
 }
 
 impl Default for PlantBridgeParams {
@@ -99,6 +131,7 @@ impl Default for PlantBridgeParams {
             hardware: Calibration::default(),
             realtime: RealtimeParams::default(),
             sim: SimConfig::default(),
+            sim_model_file: String::new(),
             model: ModelParams::default(),
         }
     }
@@ -187,7 +220,11 @@ impl NodeParams for PlantBridgeParams {
         }
         self.hardware.validate().map_err(|e| e.to_string())?;
         self.realtime.validate()?;
-        self.model.validate().map_err(|e| format!("model.{e}"))
+        self.model.validate().map_err(|e| format!("model.{e}"))?;
+        if self.mode == PlantMode::Sim {
+            self.sim_model()?;
+        }
+        Ok(())
     }
 
     fn runtime_keys() -> &'static [&'static str] {
