@@ -162,6 +162,7 @@ fn an_arm_that_never_moved_is_refused_naming_what_is_missing() {
         force: vec![800.0; n],
         pam_torque: vec![20.0; n],
         motor_torque: vec![-8.0; n],
+        segments: vec![],
     };
     match identify(&r, &nominal, &IdentifySettings::default()) {
         Err(IdentifyError::RankDeficient { parameters, .. }) => {

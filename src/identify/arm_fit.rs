@@ -58,14 +58,37 @@ pub const MIN_EXPLAINED: f64 = 0.9;
 const SIGN_WIDTH: f64 = 0.05;
 
 /// The filtered regression of one motor delay: columns `[theta_ddot, theta_dot, -g_sign
-/// sin(theta), sgn(theta_dot)]`, right-hand side the torque.
+/// sin(theta), sgn(theta_dot)]`, right-hand side the torque. Each run of the record is
+/// filtered on its own, and `edge` rows at both ends of each are left out.
 fn regression(
     record: &Record,
     nominal: &ModelParams,
     settings: &IdentifySettings,
     delay: usize,
+    edge: usize,
+) -> (Vec<[f64; 4]>, Vec<f64>) {
+    let mut cols = vec![];
+    let mut rhs = vec![];
+    for (from, to) in record.spans() {
+        let r = record.slice(from, to);
+        let (c, b) = span_regression(&r, nominal, settings, delay, edge);
+        cols.extend(c);
+        rhs.extend(b);
+    }
+    (cols, rhs)
+}
+
+fn span_regression(
+    record: &Record,
+    nominal: &ModelParams,
+    settings: &IdentifySettings,
+    delay: usize,
+    edge: usize,
 ) -> (Vec<[f64; 4]>, Vec<f64>) {
     let n = record.len();
+    if n <= 2 * edge {
+        return (vec![], vec![]);
+    }
     let fs = 1.0 / record.dt;
     let lp = |x: &[f64]| zero_phase_lowpass(x, settings.cutoff_hz, fs);
     let th = lp(&record.theta);
@@ -88,12 +111,10 @@ fn regression(
         })
         .collect();
     let tau = lp(&tau);
-    // The filters' ends are not settled: leave out 3 time constants at each end.
-    let edge = ((3.0 * fs / settings.cutoff_hz).ceil() as usize + delay + 2).min(n / 2);
-    let rows: Vec<usize> = (edge..n.saturating_sub(edge)).collect();
+    let rows = edge..n - edge;
     (
-        rows.iter().map(|&k| [a[k], v[k], sin[k], sgn[k]]).collect(),
-        rows.iter().map(|&k| tau[k]).collect(),
+        rows.clone().map(|k| [a[k], v[k], sin[k], sgn[k]]).collect(),
+        rows.map(|k| tau[k]).collect(),
     )
 }
 
@@ -130,8 +151,11 @@ pub fn fit(
     // (delay, regressors, torques, residual std) of the best delay so far.
     type Candidate = (usize, Vec<[f64; 4]>, Vec<f64>, f64);
     let mut best: Option<Candidate> = None;
+    // The filters' ends are not settled: 3 / cutoff seconds are left out at both ends of
+    // each run (the same rows for every delay tried, so that their fits compare).
+    let edge = (3.0 / (settings.cutoff_hz * record.dt)).ceil() as usize + settings.max_delay + 2;
     for delay in 0..=settings.max_delay {
-        let (cols, b) = regression(record, nominal, settings, delay);
+        let (cols, b) = regression(record, nominal, settings, delay, edge);
         if cols.len() < min_rows {
             return Err(IdentifyError::TooFewSamples {
                 what: "arm (rows inside the filters' settled span)".into(),

@@ -193,7 +193,9 @@ impl Excitation {
         )
     }
 
-    /// The pressure command at time `t` [MPa]: steps and ramps in turn.
+    /// The pressure command at time `t` [MPa]: period `i` of `pressure_period` holds level
+    /// `i` when `i` is even; when it is odd it steps to level `i` and ramps from there to
+    /// level `i + 1`, which the next period holds.
     pub fn pressure(&self, t: f64) -> f64 {
         let x = (t / self.s.pressure_period).max(0.0);
         let i = (x.floor() as usize).min(self.levels.len() - 2);
@@ -201,7 +203,7 @@ impl Excitation {
         let p = if i.is_multiple_of(2) {
             self.levels[i]
         } else {
-            self.levels[i - 1] + frac * (self.levels[i + 1] - self.levels[i - 1])
+            self.levels[i] + frac * (self.levels[i + 1] - self.levels[i])
         };
         p.clamp(self.s.pressure_min, self.s.pressure_max)
     }
@@ -292,6 +294,23 @@ mod tests {
             let u = e.motor(t, 0.0, 10.0, 70.0);
             assert!(u.abs() <= s.motor_limit, "{u}");
         }
+    }
+
+    #[test]
+    fn the_pressure_steps_and_ramps() {
+        let m = ModelParams::default();
+        let s = ExciteSettings::default();
+        let e = Excitation::new(&s, &m).unwrap();
+        let dt = 0.004;
+        let jumps = (1..e.steps(dt))
+            .filter(|&k| (e.pressure(k as f64 * dt) - e.pressure((k - 1) as f64 * dt)).abs() > 0.02)
+            .count();
+        // A step at the start of every odd period (a few levels may come out close).
+        let periods = (s.duration / s.pressure_period) as usize;
+        assert!(
+            jumps >= periods / 2 - 5,
+            "{jumps} steps in {periods} periods"
+        );
     }
 
     #[test]

@@ -95,6 +95,10 @@ pub struct Record {
     pub pam_torque: Vec<f64>,
     /// The motor torque applied over the period [N m].
     pub motor_torque: Vec<f64>,
+    /// Where each run joined by [`Record::concat`] starts (empty: one run). The fits do
+    /// not filter, differentiate or simulate across these joins.
+    #[serde(default)]
+    pub segments: Vec<usize>,
 }
 
 impl Record {
@@ -117,6 +121,12 @@ impl Record {
             )));
         }
         let n = self.len();
+        if self.segments.windows(2).any(|w| w[0] >= w[1]) {
+            return Err(IdentifyError::BadRecord(format!(
+                "`segments` = {:?} must be increasing",
+                self.segments
+            )));
+        }
         for (name, col) in self.columns() {
             if col.len() != n {
                 return Err(IdentifyError::BadRecord(format!(
@@ -163,9 +173,32 @@ impl Record {
         r
     }
 
+    /// The runs of the record, as row ranges `[start, end)`.
+    pub fn spans(&self) -> Vec<(usize, usize)> {
+        let n = self.len();
+        let mut starts: Vec<usize> = self.segments.iter().copied().filter(|&s| s < n).collect();
+        if starts.first() != Some(&0) {
+            starts.insert(0, 0);
+        }
+        starts.dedup();
+        let mut out: Vec<(usize, usize)> = starts.windows(2).map(|w| (w[0], w[1])).collect();
+        if let Some(&last) = starts.last() {
+            if last < n {
+                out.push((last, n));
+            }
+        }
+        out
+    }
+
     /// Rows `from..to` as a record of their own.
     pub fn slice(&self, from: usize, to: usize) -> Record {
         Record {
+            segments: self
+                .segments
+                .iter()
+                .filter(|&&s| s > from && s < to)
+                .map(|s| s - from)
+                .collect(),
             dt: self.dt,
             theta: self.theta[from..to].to_vec(),
             pressure: self.pressure[from..to].to_vec(),
@@ -176,9 +209,8 @@ impl Record {
         }
     }
 
-    /// Several records of the same period, end to end (the fits treat the joints as
-    /// continuous; a few rows around each joint are distorted by the filters, among
-    /// thousands).
+    /// Several records of the same period, end to end; where each starts is kept in
+    /// `segments`, so that the fits treat each run on its own.
     pub fn concat(records: &[Record]) -> Result<Record, IdentifyError> {
         let Some(first) = records.first() else {
             return Err(IdentifyError::BadRecord("no record".into()));
@@ -188,6 +220,10 @@ impl Record {
             ..Default::default()
         };
         for r in records {
+            let offset = out.len();
+            out.segments.push(offset);
+            out.segments
+                .extend(r.segments.iter().filter(|&&s| s > 0).map(|s| s + offset));
             if (r.dt - first.dt).abs() > 1e-9 {
                 return Err(IdentifyError::BadRecord(format!(
                     "records of different periods: {} s and {} s",
@@ -260,6 +296,34 @@ impl Default for IdentifySettings {
     }
 }
 
+impl IdentifySettings {
+    /// Checks the settings for records of period `dt`; the error names the setting.
+    pub fn validate(&self, dt: f64) -> Result<(), IdentifyError> {
+        let nyquist = 0.5 / dt;
+        if !(self.cutoff_hz.is_finite() && self.cutoff_hz >= 0.5 && self.cutoff_hz < 0.8 * nyquist)
+        {
+            return Err(IdentifyError::BadRecord(format!(
+                "`cutoff_hz` = {} must be in [0.5, {:.1}) Hz (0.8 of the Nyquist frequency at dt = {dt} s)",
+                self.cutoff_hz,
+                0.8 * nyquist
+            )));
+        }
+        if !(self.min_force.is_finite() && self.min_force >= 0.0) {
+            return Err(IdentifyError::BadRecord(format!(
+                "`min_force` = {} must be finite and >= 0 N",
+                self.min_force
+            )));
+        }
+        if self.max_delay > 50 {
+            return Err(IdentifyError::BadRecord(format!(
+                "`max_delay` = {} must be at most 50 periods",
+                self.max_delay
+            )));
+        }
+        Ok(())
+    }
+}
+
 /// What the identification found.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Identified {
@@ -280,6 +344,7 @@ pub fn identify(
     settings: &IdentifySettings,
 ) -> Result<Identified, IdentifyError> {
     record.check()?;
+    settings.validate(record.dt)?;
     let pam = pam_fit::fit(record, nominal, settings)?;
     let arm = arm_fit::fit(record, nominal, settings)?;
     let valve = valve_fit::fit(record, nominal, settings)?;

@@ -66,6 +66,9 @@ struct Solution {
     rows: usize,
 }
 
+/// Gauss-Newton iterations before the fit gives up.
+const MAX_ITERATIONS: usize = 50;
+
 /// The smallest pressure offset worth a parameter [MPa]: a third of a percent of the
 /// regulator's range, about the pressure sensor's noise. A smaller one that the fit calls
 /// significant is more likely the other parameters' correlated error than an offset.
@@ -235,7 +238,14 @@ fn solve(
     // The pressure is a regressor: its noise would bias the fit (errors in variables, made
     // worse by the parameters' correlation). The true pressure is slow (the valve's lag),
     // so a zero-phase low-pass removes most of the noise and leaves the signal.
-    let pressure = zero_phase_lowpass(&record.pressure, settings.cutoff_hz, 1.0 / record.dt);
+    let mut pressure = Vec::with_capacity(record.len());
+    for (from, to) in record.spans() {
+        pressure.extend(zero_phase_lowpass(
+            &record.pressure[from..to],
+            settings.cutoff_hz,
+            1.0 / record.dt,
+        ));
+    }
     let margin = 0.002;
     let (amin, amax) = (p.alpha_min + margin, p.alpha_max - margin);
     // Residuals and Jacobian at q, over the rows whose contraction is in range.
@@ -272,8 +282,8 @@ fn solve(
         )
     };
     let min_rows = 200;
-    let mut last_ssr = f64::INFINITY;
-    for _ in 0..50 {
+    let mut converged = false;
+    for _ in 0..MAX_ITERATIONS {
         let (j, r) = build(&q);
         if r.len() < min_rows {
             return Err(IdentifyError::TooFewSamples {
@@ -310,23 +320,30 @@ fn solve(
             }
             t *= 0.5;
         }
-        let Some(next) = accepted else { break };
+        // No step that lowers the residual: q is the minimum along the Gauss-Newton line.
+        let Some(next) = accepted else {
+            converged = true;
+            break;
+        };
         let moved = (0..4).any(|i| (next[i] - q[i]).abs() > 1e-10 * (1.0 + q[i].abs()));
         q = next;
         let (_, r2) = build(&q);
         let new_ssr = r2.norm_squared() / r2.len().max(1) as f64;
-        last_ssr = new_ssr;
         if !moved || ssr - new_ssr <= 1e-10 * ssr {
+            converged = true;
             break;
         }
     }
-    if !last_ssr.is_finite() {
-        return Err(IdentifyError::NoConvergence("PAM map".into()));
+    if !converged {
+        return Err(IdentifyError::NoConvergence(format!(
+            "PAM map (scale {:.5}, laxity {:.6} m, compliance {:.3e}, offset {:.5} MPa after \
+             {MAX_ITERATIONS} iterations)",
+            q[0], q[1], q[2], q[3]
+        )));
     }
     // The covariance at the solution, inflated by the residuals' correlation.
     let (j, r) = build(&q);
-    let first = lsq::solve("PAM map", &j, &r, &names, 1.0)?;
-    let inflation = lsq::integrated_autocorrelation(first.residuals.as_slice());
+    let inflation = lsq::integrated_autocorrelation(r.as_slice());
     let mut fit = lsq::solve("PAM map", &j, &r, &names, inflation)?;
     // The residuals at q (the step from q is ~0 at convergence).
     fit.residuals = r.clone();

@@ -8,7 +8,8 @@
 //! fitted as an output error (the simulated response against the measurement, so that
 //! pressure noise does not bias C as it would in an equation error), by Gauss-Newton on C,
 //! for each latency `d` up to `max_delay` periods; the best is kept. The response starts
-//! once, from the first measured pressure, and the first `SETTLE` periods are not scored:
+//! once per run, from the run's first measured pressure (at row `d`), and its first
+//! `SETTLE` periods are not scored:
 //! restarting it from noisy measurements would bias C low (a shorter C makes each
 //! restart's error die out sooner), and a stable first-order lag driven by the known
 //! command does not drift.
@@ -38,26 +39,36 @@ impl ValveFit {
     }
 }
 
-/// Periods at the start whose residuals are not scored (the start's error dying out).
+/// Periods at the start of each run whose residuals are not scored (the start's error
+/// dying out).
 const SETTLE: usize = 500;
 
-/// Residuals `P - P_hat` and their derivative with respect to C.
+/// Gauss-Newton iterations before the fit gives up.
+const MAX_ITERATIONS: usize = 40;
+
+/// Residuals `P - P_hat` and their derivative with respect to C, each run of the record
+/// simulated from its own first pressure (at row `delay`), its first `SETTLE` periods not
+/// scored.
 fn response(record: &Record, c: f64, delay: usize) -> (Vec<f64>, Vec<f64>) {
-    let n = record.len();
     let a = (-record.dt / c).exp();
     let da_dc = a * record.dt / (c * c);
-    let mut r = Vec::with_capacity(n);
-    let mut j = Vec::with_capacity(n);
-    let (mut p, mut g) = (record.pressure.get(delay).copied().unwrap_or(0.0), 0.0);
-    for k in delay..n {
-        if k - delay >= SETTLE {
-            r.push(record.pressure[k] - p);
-            j.push(g);
+    let mut r = Vec::with_capacity(record.len());
+    let mut j = Vec::with_capacity(record.len());
+    for (from, to) in record.spans() {
+        if to <= from + delay {
+            continue;
         }
-        let u = record.pressure_command[k - delay];
-        // d/da of a p + (1 - a) u is p - u (with p's own derivative carried in g).
-        g = a * g + (p - u) * da_dc;
-        p = a * p + (1.0 - a) * u;
+        let (mut p, mut g) = (record.pressure[from + delay], 0.0);
+        for k in from + delay..to {
+            if k - from - delay >= SETTLE {
+                r.push(record.pressure[k] - p);
+                j.push(g);
+            }
+            let u = record.pressure_command[k - delay];
+            // d/da of a p + (1 - a) u is p - u (with p's own derivative carried in g).
+            g = a * g + (p - u) * da_dc;
+            p = a * p + (1.0 - a) * u;
+        }
     }
     (r, j)
 }
@@ -68,10 +79,20 @@ pub fn fit(
     nominal: &ModelParams,
     settings: &IdentifySettings,
 ) -> Result<ValveFit, IdentifyError> {
+    let need = 200;
+    let (r0, _) = response(record, nominal.valve.time_constant, settings.max_delay);
+    if r0.len() < need {
+        return Err(IdentifyError::TooFewSamples {
+            what: format!("valve (rows after the first {SETTLE} of each run)"),
+            have: r0.len(),
+            need,
+        });
+    }
     let mut best: Option<(f64, usize, f64)> = None;
     for delay in 0..=settings.max_delay {
         let mut c = nominal.valve.time_constant;
-        for _ in 0..40 {
+        let mut converged = false;
+        for _ in 0..MAX_ITERATIONS {
             let (r, j) = response(record, c, delay);
             let jm = DMatrix::from_column_slice(j.len(), 1, &j);
             let step = lsq::solve(
@@ -95,12 +116,22 @@ pub fn fit(
                 }
                 t *= 0.5;
             }
-            let Some(n) = next else { break };
+            // No step that lowers the residual: c is the minimum along the line.
+            let Some(n) = next else {
+                converged = true;
+                break;
+            };
             let done = (n - c).abs() < 1e-9 * c;
             c = n;
             if done {
+                converged = true;
                 break;
             }
+        }
+        if !converged {
+            return Err(IdentifyError::NoConvergence(format!(
+                "valve (latency {delay} periods: C = {c:.6} s after {MAX_ITERATIONS} iterations)"
+            )));
         }
         let (r, _) = response(record, c, delay);
         let rms = (r.iter().map(|v| v * v).sum::<f64>() / r.len().max(1) as f64).sqrt();
@@ -111,13 +142,6 @@ pub fn fit(
     let (c, delay, _) = best.expect("at least one delay tried");
     require_positive("valve.time_constant", c, "the valve time constant")?;
     let (r, j) = response(record, c, delay);
-    if r.len() < 200 {
-        return Err(IdentifyError::TooFewSamples {
-            what: "valve".into(),
-            have: r.len(),
-            need: 200,
-        });
-    }
     let jm = DMatrix::from_column_slice(j.len(), 1, &j);
     let rv = DVector::from_vec(r);
     let inflation = lsq::integrated_autocorrelation(rv.as_slice());

@@ -56,11 +56,16 @@ struct Cli {
 
 fn read(path: &Path, all_rows: bool) -> Result<Record, String> {
     let mut bag = BagReader::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let r = record_from_bag(&mut bag, all_rows)?;
+    let r = record_from_bag(&mut bag, all_rows).map_err(|e| format!("{}: {e}", path.display()))?;
     eprintln!(
-        "pe_identify: {}: {} joint states, {} rows used ({:.1} s in {} span(s))",
+        "pe_identify: {}: {} joint states{}, {} rows used ({:.1} s in {} span(s))",
         path.display(),
         r.joint_states,
+        if r.duplicates > 0 {
+            format!(" ({} with a repeated stamp left out)", r.duplicates)
+        } else {
+            String::new()
+        },
         r.record.len(),
         r.record.len() as f64 * r.record.dt,
         r.spans
@@ -119,9 +124,9 @@ fn run(cli: &Cli) -> Result<(), String> {
         cutoff_hz: cli.cutoff,
         ..Default::default()
     };
-    if !(settings.cutoff_hz.is_finite() && settings.cutoff_hz > 0.5) {
-        return Err(format!("--cutoff {} must be above 0.5 Hz", cli.cutoff));
-    }
+    settings
+        .validate(nominal.dt)
+        .map_err(|e| format!("--cutoff: {e}"))?;
     let mut records = cli
         .bags
         .iter()
@@ -172,6 +177,15 @@ fn run(cli: &Cli) -> Result<(), String> {
     for n in id.pam.notes.iter().chain(&id.arm.notes) {
         eprintln!("pe_identify: note: {n}");
     }
+    eprintln!(
+        "pe_identify: latencies found: motor command {} period(s), valve command {} period(s); \
+         Coulomb friction {:.3} N m (95 %: {:.3} .. {:.3}, not in the model)",
+        id.arm.motor_delay,
+        id.valve.delay,
+        id.arm.coulomb.value,
+        id.arm.coulomb.ci95[0],
+        id.arm.coulomb.ci95[1]
+    );
     let window = 1.0;
     let v_id = validate(&id.model, &check, window).map_err(|e| format!("validation: {e}"))?;
     let v_nom = validate(&nominal, &check, window).map_err(|e| format!("validation: {e}"))?;
@@ -219,15 +233,41 @@ fn run(cli: &Cli) -> Result<(), String> {
         v_identified: &v_id,
         v_nominal: &v_nom,
     };
-    identify_plot::draw(&plot_path, &figure).map_err(|e| e.to_string())?;
-    std::fs::write(
-        &report_path,
-        serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?,
-    )
-    .map_err(|e| format!("{}: {e}", report_path.display()))?;
-    let tmp = with_extension(&cli.out, ".tmp");
-    std::fs::write(&tmp, yaml).map_err(|e| format!("{}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, &cli.out).map_err(|e| format!("{}: {e}", cli.out.display()))?;
+    // Each file is written beside its place and renamed there only once all three are.
+    let tmp = |p: &Path| {
+        let mut name = p.file_name().unwrap_or_default().to_owned();
+        name.push(".partial");
+        p.with_file_name(name)
+    };
+    // The figure's backend picks its format by the extension: keep it last.
+    let plot_tmp = plot_path.with_file_name(format!(
+        ".partial.{}",
+        plot_path.file_name().unwrap_or_default().to_string_lossy()
+    ));
+    let (report_tmp, model_tmp) = (tmp(&report_path), tmp(&cli.out));
+    let written = (|| -> Result<(), String> {
+        identify_plot::draw(&plot_tmp, &figure).map_err(|e| e.to_string())?;
+        std::fs::write(
+            &report_tmp,
+            serde_json::to_string_pretty(&report).map_err(|e| e.to_string())?,
+        )
+        .map_err(|e| format!("{}: {e}", report_path.display()))?;
+        std::fs::write(&model_tmp, yaml).map_err(|e| format!("{}: {e}", cli.out.display()))?;
+        Ok(())
+    })();
+    if let Err(e) = written {
+        for p in [&plot_tmp, &report_tmp, &model_tmp] {
+            let _ = std::fs::remove_file(p);
+        }
+        return Err(e);
+    }
+    for (from, to) in [
+        (&plot_tmp, &plot_path),
+        (&report_tmp, &report_path),
+        (&model_tmp, &cli.out),
+    ] {
+        std::fs::rename(from, to).map_err(|e| format!("{}: {e}", to.display()))?;
+    }
     eprintln!(
         "pe_identify: wrote {} (the model), {} and {}",
         cli.out.display(),

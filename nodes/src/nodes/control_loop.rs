@@ -148,7 +148,7 @@ pub async fn run<L: ControlLaw>(
                         }
                     }
                     Ok(Some(d)) => {
-                        let msg = format!("this node's model or limits differ from the plant bridge's: {d}; sending only safe commands until they agree (restart it with the suite's parameters)");
+                        let msg = mismatch_message(&d);
                         log.error(&msg);
                         diag.report(DiagnosticStatus::ERROR, &msg, &[], last_state.as_ref().map_or(0.0, |s| s.2));
                         mismatch = Some(d);
@@ -220,7 +220,10 @@ pub async fn run<L: ControlLaw>(
                     }
                     params = p;
                 }
-                if mismatch.is_some() {
+                if let Some(d) = &mismatch {
+                    // Repeated (at most once a second, by `report`), so that a monitor that
+                    // came after the first report sees it too.
+                    diag.report(DiagnosticStatus::ERROR, &mismatch_message(d), &[], t);
                     match cmd_pub.publish(law.safe(m.header.clone())) {
                         Ok(()) => published += 1,
                         Err(_) => failed += 1,
@@ -267,4 +270,12 @@ pub async fn run<L: ControlLaw>(
         "shutting down: published {published} commands, {failed} failed"
     ));
     Ok(())
+}
+
+/// The diagnostic of a node whose suite block differs from the plant bridge's.
+fn mismatch_message(difference: &str) -> String {
+    format!(
+        "this node's model or limits differ from the plant bridge's: {difference}; sending \
+         only safe commands until they agree (restart it with the suite's parameters)"
+    )
 }

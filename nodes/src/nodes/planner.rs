@@ -116,7 +116,9 @@ pub enum Request {
     Excite(ExciteSettings),
 }
 
-/// The longest excitation a request may ask for [s].
+/// The longest excitation a request may ask for [s]. It is the excite task's own limit:
+/// `max_duration` bounds what the optimizer is asked to solve, and the experiment is not
+/// solved.
 pub const MAX_EXCITE_DURATION: f64 = 120.0;
 
 /// The excitation a request asks for: `duration` (default 40 s), `offset` = the set
@@ -134,6 +136,12 @@ fn interpret_excite(
     }
     if !req.offset.is_finite() {
         return Err(format!("`offset` = {} must be finite", req.offset));
+    }
+    if req.target_angle != 0.0 {
+        return Err(format!(
+            "`target_angle` = {}: the excite task has no target (use `offset` for its centre)",
+            req.target_angle
+        ));
     }
     let mut s = ExciteSettings {
         duration: 40.0,
@@ -158,10 +166,10 @@ fn interpret_excite(
     }
     s.validate(model).map_err(|e| {
         e.to_string()
-            .replace("excite.duration", "`duration`")
-            .replace("excite.center", "`offset`")
-            .replace("excite.sweep", "`amplitude`")
-            .replace("excite.chirp_end_hz", "`frequency`")
+            .replace("`excite.duration`", "`duration`")
+            .replace("`excite.center`", "`offset`")
+            .replace("`excite.sweep`", "`amplitude`")
+            .replace("`excite.chirp_end_hz`", "`frequency`")
     })?;
     Ok(s)
 }
@@ -576,6 +584,13 @@ mod tests {
                     ..req("excite")
                 },
                 "`frequency`",
+            ),
+            (
+                PlanTrajectoryRequest {
+                    target_angle: 1.0,
+                    ..req("excite")
+                },
+                "`target_angle`",
             ),
         ];
         for (r, field) in cases {

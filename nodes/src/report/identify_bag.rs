@@ -24,6 +24,8 @@ pub struct BagRecord {
     pub spans: usize,
     /// Joint states in the bag.
     pub joint_states: usize,
+    /// Joint states with a stamp seen before (a replayed message), left out.
+    pub duplicates: usize,
 }
 
 /// The record of the run in `bag`; an error naming what is missing.
@@ -59,6 +61,21 @@ pub fn record_from_bag(bag: &mut BagReader, all_rows: bool) -> Result<BagRecord,
     if let Some(e) = error {
         return Err(format!("a message did not decode: {e}"));
     }
+    for kind in [Kind::JointState, Kind::PamState, Kind::MotorCommand] {
+        let named: Vec<&str> = bag
+            .topics
+            .iter()
+            .filter(|t| Kind::from_type_name(&t.type_name) == Some(kind))
+            .map(|t| t.name.as_str())
+            .collect();
+        if named.len() > 1 {
+            return Err(format!(
+                "several {} topics ({}): record only the plant bridge's (the recorder's `topics` parameter)",
+                kind.type_name(),
+                named.join(", ")
+            ));
+        }
+    }
     let topics = || {
         bag.topics
             .iter()
@@ -68,30 +85,29 @@ pub fn record_from_bag(bag: &mut BagReader, all_rows: bool) -> Result<BagRecord,
     };
     if states.is_empty() {
         return Err(format!(
-            "{}: no sensor_msgs/msg/JointState with a position and an effort (the plant \
+            "no sensor_msgs/msg/JointState with a position and an effort (the plant \
              bridge's joint_states); topics: {}",
-            bag.path.display(),
             topics()
         ));
     }
     if pam.is_empty() {
         return Err(format!(
-            "{}: no pe_hybrid_msgs/msg/PamState (the plant bridge's pam/state: load cell and \
+            "no pe_hybrid_msgs/msg/PamState (the plant bridge's pam/state: load cell and \
              pressure); topics: {}",
-            bag.path.display(),
             topics()
         ));
     }
     if !all_rows && driven.is_empty() {
         return Err(format!(
-            "{}: no pe_hybrid_msgs/msg/MotorCommand, so no way to tell when a plan ran (pass \
+            "no pe_hybrid_msgs/msg/MotorCommand, so no way to tell when a plan ran (pass \
              --all-rows to use every row); topics: {}",
-            bag.path.display(),
             topics()
         ));
     }
     states.sort_by_key(|s| s.0);
+    let before = states.len();
     states.dedup_by_key(|s| s.0);
+    let duplicates = before - states.len();
     let dt = median_step(&states);
     let joint_states = states.len();
     // Contiguous runs of usable rows: row k needs its PAM state and row k+1 (its commands).
@@ -133,9 +149,8 @@ pub fn record_from_bag(bag: &mut BagReader, all_rows: bool) -> Result<BagRecord,
     flush(&mut cur, &mut runs);
     if runs.is_empty() {
         return Err(format!(
-            "{}: no run of {MIN_SPAN} consecutive rows{} with PAM states ({} joint states, \
+            "no run of {MIN_SPAN} consecutive rows{} with PAM states ({} joint states, \
              {} PAM states)",
-            bag.path.display(),
             if all_rows { "" } else { " while a plan ran" },
             joint_states,
             pam.len()
@@ -147,6 +162,7 @@ pub fn record_from_bag(bag: &mut BagReader, all_rows: bool) -> Result<BagRecord,
         record,
         spans,
         joint_states,
+        duplicates,
     })
 }
 

@@ -350,8 +350,19 @@ pub fn load<P: NodeParams>(
             &serde_yaml::to_value(model).expect("a model serializes"),
             &mut leaves,
         );
+        if let Some((k, _)) = overrides.iter().find(|(k, _)| k.starts_with("model.")) {
+            return Err(bad(format!(
+                "{path:?} replaces the whole model, so `-p {k}` would be lost: put the value \
+                 into the file, or leave model_file out"
+            )));
+        }
+        // The file is a whole, validated model: its values replace the block as they are
+        // (a `null` tendon stiffness included, whatever a params file said before).
         for (lk, lv) in leaves {
-            overlay(&mut flat, &lk, lv, &format!(" (in {path})"))?;
+            if !flat.contains_key(&lk) {
+                return Err(bad(format!("the node has no parameter `{lk}`")));
+            }
+            flat.insert(lk, lv);
         }
     }
     let p = build::<P>(&flat)?;
@@ -458,6 +469,22 @@ mod tests {
         .to_string();
         assert!(
             err.contains("model_file") && err.contains("bad.yaml"),
+            "{err}"
+        );
+        // `-p model.*` beside it would be lost: refused, naming both.
+        let err = load::<WithModel>(
+            &[],
+            &[
+                ("model_file".into(), arm.display().to_string()),
+                ("model.arm.mass".into(), "5.0".into()),
+            ],
+            "/pe_arm/x",
+            "x",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            err.contains("model_file") && err.contains("model.arm.mass"),
             "{err}"
         );
         // A node without a model has no such parameter.
