@@ -328,3 +328,41 @@ fn the_excite_plan_run_by_the_controllers_from_the_hanging_arm_identifies_the_ar
     assert!((get("pam.laxity") - 0.005).abs() <= 0.001, "{report:?}");
     assert!(rel(get("pam.tendon_stiffness"), 4.0e5) <= 0.2, "{report:?}");
 }
+
+/// Runs joined end to end, with a jump of state at the join (the first cut mid-swing, the
+/// second starting elsewhere): each is fitted on its own, and the result is as good.
+#[test]
+fn runs_joined_with_a_jump_between_them_identify_the_arm() {
+    let nominal = ModelParams::default();
+    let truth = true_arm();
+    let a = excitation_run(&truth, &nominal, 51);
+    let b = excitation_run(&truth, &nominal, 52);
+    let joined = Record::concat(&[a.slice(0, 7000), b.slice(4321, b.len())]).unwrap();
+    assert_eq!(joined.spans(), vec![(0, 7000), (7000, joined.len())]);
+    let jump = (joined.theta[7000] - joined.theta[6999]).abs()
+        + (joined.pressure[7000] - joined.pressure[6999]).abs();
+    assert!(jump > 0.05, "the join has no jump ({jump})");
+    let id = identify(&joined, &nominal, &IdentifySettings::default()).unwrap();
+    // What a join can spoil: the filtered derivatives (the arm) and the valve's simulated
+    // response. The PAM map's rows stand each on their own.
+    let scale = id
+        .estimates
+        .iter()
+        .find(|e| e.key == "pam.force_scale")
+        .unwrap();
+    assert!((scale.value / 0.85 - 1.0).abs() <= 0.05, "{scale:?}");
+    for (key, t, rel) in [
+        ("arm.inertia", truth.arm.inertia, 0.03),
+        ("arm.mgl", truth.mgl(), 0.03),
+        ("arm.friction", truth.arm.friction, 0.15),
+        ("valve.time_constant", truth.valve.time_constant, 0.05),
+    ] {
+        let e = id.estimates.iter().find(|e| e.key == key).unwrap();
+        assert!(
+            (e.value / t - 1.0).abs() <= rel && e.ci95[0] <= t && t <= e.ci95[1],
+            "{key}: {} {:?} against the true {t}",
+            e.value,
+            e.ci95
+        );
+    }
+}
