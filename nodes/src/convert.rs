@@ -12,28 +12,15 @@ use pe_hybrid_msgs::{Header, HybridTrajectory};
 pub fn trajectory_msg(plan: &Plan, plan_id: u64, start: Option<f64>) -> HybridTrajectory {
     let s = &plan.solution;
     let n = s.controls.len();
-    let col = |f: &dyn Fn(usize) -> f64| (0..n).map(f).collect::<Vec<f64>>();
-    HybridTrajectory {
-        header: Header::at(to_time(start.unwrap_or(0.0))),
+    steps_msg(
+        plan.dt,
+        &s.states[..n],
+        &s.controls,
+        &s.gains,
+        &plan.reference[..n],
         plan_id,
-        dt: plan.dt,
-        t: col(&|k| k as f64 * plan.dt),
-        theta: col(&|k| s.states[k][0]),
-        theta_dot: col(&|k| s.states[k][1]),
-        tau_pam: col(&|k| s.states[k][2]),
-        u_pam: col(&|k| s.controls[k][0]),
-        tau_motor: col(&|k| s.controls[k][1]),
-        theta_ref: col(&|k| plan.reference[k].0),
-        theta_dot_ref: col(&|k| plan.reference[k].1),
-        feedback_gains: s
-            .gains
-            .iter()
-            .flat_map(|g| {
-                let (a, b) = (g.row(0), g.row(1));
-                [a[0], a[1], a[2], b[0], b[1], b[2]]
-            })
-            .collect(),
-    }
+        start,
+    )
 }
 
 /// The identification experiment's plan as a trajectory message (the planner's `excite`
@@ -43,23 +30,44 @@ pub fn excite_msg(
     plan_id: u64,
     start: Option<f64>,
 ) -> HybridTrajectory {
-    let n = plan.states.len();
+    steps_msg(
+        plan.dt,
+        &plan.states,
+        &plan.controls,
+        &plan.gains,
+        &plan.reference,
+        plan_id,
+        start,
+    )
+}
+
+/// The message of N steps: x_k, u_k, L_k and the reference at k < N.
+fn steps_msg(
+    dt: f64,
+    states: &[State],
+    controls: &[Control],
+    gains: &[Matrix2x3<f64>],
+    reference: &[(f64, f64)],
+    plan_id: u64,
+    start: Option<f64>,
+) -> HybridTrajectory {
+    let n = controls.len();
     let col = |f: &dyn Fn(usize) -> f64| (0..n).map(f).collect::<Vec<f64>>();
     HybridTrajectory {
         header: Header::at(to_time(start.unwrap_or(0.0))),
         plan_id,
-        dt: plan.dt,
-        t: col(&|k| k as f64 * plan.dt),
-        theta: col(&|k| plan.states[k][0]),
-        theta_dot: col(&|k| plan.states[k][1]),
-        tau_pam: col(&|k| plan.states[k][2]),
-        u_pam: col(&|k| plan.controls[k][0]),
-        tau_motor: col(&|k| plan.controls[k][1]),
-        theta_ref: col(&|k| plan.reference[k].0),
-        theta_dot_ref: col(&|k| plan.reference[k].1),
-        feedback_gains: plan
-            .gains
+        dt,
+        t: col(&|k| k as f64 * dt),
+        theta: col(&|k| states[k][0]),
+        theta_dot: col(&|k| states[k][1]),
+        tau_pam: col(&|k| states[k][2]),
+        u_pam: col(&|k| controls[k][0]),
+        tau_motor: col(&|k| controls[k][1]),
+        theta_ref: col(&|k| reference[k].0),
+        theta_dot_ref: col(&|k| reference[k].1),
+        feedback_gains: gains
             .iter()
+            .take(n)
             .flat_map(|g| {
                 let (a, b) = (g.row(0), g.row(1));
                 [a[0], a[1], a[2], b[0], b[1], b[2]]

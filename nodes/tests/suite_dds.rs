@@ -68,13 +68,18 @@ impl Suite {
         self.children.push((name.to_string(), child));
     }
 
-    fn kill(&mut self, name: &str) {
+    /// Node `name`'s process, no longer stopped when the suite is dropped.
+    fn take(&mut self, name: &str) -> Child {
         let i = self
             .children
             .iter()
             .position(|(n, _)| n == name)
             .expect("running");
-        let (_, mut child) = self.children.remove(i);
+        self.children.remove(i).1
+    }
+
+    fn kill(&mut self, name: &str) {
+        let mut child = self.take(name);
         child.kill().unwrap();
         child.wait().unwrap();
     }
@@ -83,12 +88,7 @@ impl Suite {
 impl Suite {
     /// Stops node `name` as Ctrl-C does (it finishes what it writes), and waits for it.
     fn interrupt(&mut self, name: &str) {
-        let i = self
-            .children
-            .iter()
-            .position(|(n, _)| n == name)
-            .expect("running");
-        let (_, mut child) = self.children.remove(i);
+        let mut child = self.take(name);
         unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
         let deadline = Instant::now() + Duration::from_secs(20);
         while child.try_wait().unwrap().is_none() {

@@ -114,7 +114,8 @@ pub async fn run<L: ControlLaw>(
     let mut states = Box::pin(js_sub.async_stream());
     let mut pams = Box::pin(pam_sub.async_stream());
     let mut suites = Box::pin(suite_sub.async_stream());
-    // Differences from the plant bridge's suite block: while any, only safe commands.
+    // While the suite block differs from the plant bridge's: its diagnostic (and only safe
+    // commands are sent).
     let mut mismatch: Option<String> = None;
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
@@ -151,7 +152,7 @@ pub async fn run<L: ControlLaw>(
                         let msg = mismatch_message(&d);
                         log.error(&msg);
                         diag.report(DiagnosticStatus::ERROR, &msg, &[], last_state.as_ref().map_or(0.0, |s| s.2));
-                        mismatch = Some(d);
+                        mismatch = Some(msg);
                     }
                     Err(e) => log.warn(&format!("unreadable suite block from the plant bridge: {e}")),
                 }
@@ -220,10 +221,10 @@ pub async fn run<L: ControlLaw>(
                     }
                     params = p;
                 }
-                if let Some(d) = &mismatch {
+                if let Some(msg) = &mismatch {
                     // Repeated (at most once a second, by `report`), so that a monitor that
                     // came after the first report sees it too.
-                    diag.report(DiagnosticStatus::ERROR, &mismatch_message(d), &[], t);
+                    diag.report(DiagnosticStatus::ERROR, msg, &[], t);
                     match cmd_pub.publish(law.safe(m.header.clone())) {
                         Ok(()) => published += 1,
                         Err(_) => failed += 1,
