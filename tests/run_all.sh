@@ -7,6 +7,17 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# --- disk: a build from a fresh clone takes about 6 GB (target/); say so before a
+# compiler dies half-way with "No space left on device".
+need_gb=6
+free_gb=$(df -Pk . | awk 'NR==2 {print int($4 / 1048576)}')
+if [ "$free_gb" -lt "$need_gb" ]; then
+  echo "error: $free_gb GB free on $(df -P . | awk 'NR==2 {print $6}'), the build and tests need about $need_gb GB" >&2
+  exit 1
+fi
+# A fresh clone gains nothing from incremental compilation, and it costs 3 GB of disk.
+[ -z "${CI:-}" ] || export CARGO_INCREMENTAL=0
+
 # --- what the tests need: Debian packages, and a venv with the independent DDS peer --------
 launch_scripts/setup_debian.sh --python
 
