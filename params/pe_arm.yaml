@@ -11,6 +11,14 @@
     max_duration: 30.0      # [s]
     execute_lead: 0.2       # execution starts this long after the latest joint state [s]
     state_timeout: 1.0      # [s]
+    phases:                 # an executed swing's lead-in and controlled end (docs/model.md §12)
+      lead_in_motor_limit: 30.0  # [N m] |tau_m| in the lead-in and the end (the excite task's too)
+      lead_in_speed: 0.5    # [rad/s] the move to the swing's offset (at least 1 s)
+      fade_time: 1.0        # [s] the sinusoid fades in and out over whole periods this long
+      end_mode: rest        # rest: lowered to the hanging arm | hold: held at the offset
+      hold_time: 1.0        # [s] at rest at the offset before the move down
+      rest_speed: 0.3       # [rad/s] the move down (at least 1 s)
+      settle_time: 1.0      # [s] at rest, hanging, before the plan ends
 /pe_arm/pam_converter:
   ros__parameters:
     period: 0.004           # [s]
@@ -63,5 +71,9 @@
         pressure_std: 0.0
         force_std: 0.0
         seed: 1
+      pulse:                # a push on the joint from outside, on the plant clock (tests)
+        start: 0.0          # [s]
+        duration: 0.0       # [s]; 0 = none
+        torque: 0.0         # [N m]
     sim_model_file: ""      # mode sim: the simulated arm's own model (params/model.yaml keys),
                             # an arm that is not the suite's model; "" = the arm is the model

@@ -97,6 +97,24 @@ impl TrackingCost {
         }
     }
 
+    /// Eq. (21)'s running tracking of any sampled reference (`n + 1` samples, k = 0..=N):
+    /// a swing with its lead-in and end (docs/model.md §12).
+    pub fn tracking(weights: &Weights, dt: f64, reference: Vec<(f64, f64)>) -> Self {
+        assert!(reference.len() >= 2, "a reference of at least one step");
+        Self {
+            dt,
+            run_p: weights.w_p,
+            run_v: weights.w_v,
+            term_p: 0.0,
+            term_v: 0.0,
+            w_pn: weights.w_pn,
+            w_m: weights.w_m,
+            w_u: weights.w_u,
+            w_d: weights.w_d,
+            reference,
+        }
+    }
+
     /// Eqs. (22), (23): reach `(angle, velocity)` at the end of `n` steps.
     pub fn swing_up(weights: &Weights, dt: f64, n: usize, angle: f64, velocity: f64) -> Self {
         Self {

@@ -19,6 +19,7 @@ pub mod ilqg;
 pub mod lifecycle;
 pub mod lqr;
 pub mod model;
+pub mod phases;
 pub mod plan;
 pub mod plant;
 pub mod preset;

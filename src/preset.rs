@@ -234,6 +234,7 @@ impl Preset {
             weights: self.weights,
             motor_limit: self.motor_limit,
             initial_state: None,
+            phases: None,
         })
     }
 }

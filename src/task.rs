@@ -4,6 +4,7 @@
 use crate::cost::{TrackingCost, Weights};
 use crate::ilqg::{Bounds, Problem, StepDerivs};
 use crate::model::{Control, HybridDynamics, ModelParams, State};
+use crate::phases::{PhaseSettings, PhaseSpan, SwingPhases};
 use nalgebra::{Matrix2x3, Matrix3, Vector2, Vector3};
 
 /// Which of the paper's tasks.
@@ -33,6 +34,10 @@ pub struct TaskSpec {
     pub motor_limit: f64,
     /// Initial state; `None` = the task's default (docs/model.md §7).
     pub initial_state: Option<State>,
+    /// A swing's lead-in from the initial state and its controlled end (docs/model.md §12);
+    /// `None` = the task alone, as the paper plans it. A swing-up starts from the hanging
+    /// arm within its own motor limit and ends held up by the LQR: it has neither.
+    pub phases: Option<PhaseSettings>,
 }
 
 /// Which actuators a plan may use (to check the paper's claim that neither alone suffices).
@@ -72,6 +77,9 @@ pub struct HybridProblem {
     cost: TrackingCost,
     x0: State,
     motor_limit: f64,
+    span: PhaseSpan,
+    /// The motor limit outside the task's steps (lead-in and end) [N m].
+    gentle_limit: f64,
 }
 
 impl HybridProblem {
@@ -79,30 +87,83 @@ impl HybridProblem {
     pub fn new(model: &ModelParams, spec: &TaskSpec) -> Self {
         let dynamics = HybridDynamics::new(model);
         let n = ((spec.duration / model.dt).round() as usize).max(1);
-        let (cost, default_x0) = match spec.kind {
+        let swing_x0 = |offset: f64| State::new(offset, 0.0, model.mgl() * offset.sin());
+        let (cost, x0, span) = match spec.kind {
             TaskKind::Swing {
                 frequency,
                 amplitude,
                 offset,
-            } => (
-                TrackingCost::swing(&spec.weights, model.dt, n, offset, amplitude, frequency),
+            } => {
                 // At rest on the reference, the PAM holding gravity.
-                State::new(offset, 0.0, model.mgl() * offset.sin()),
-            ),
+                let x0 = spec.initial_state.unwrap_or(swing_x0(offset));
+                match &spec.phases {
+                    None => (
+                        TrackingCost::swing(
+                            &spec.weights,
+                            model.dt,
+                            n,
+                            offset,
+                            amplitude,
+                            frequency,
+                        ),
+                        x0,
+                        PhaseSpan::task_only(n),
+                    ),
+                    Some(settings) => {
+                        let swing = SwingPhases {
+                            offset,
+                            amplitude,
+                            frequency,
+                            duration: spec.duration,
+                        };
+                        let p = swing.reference(settings, (x0[0], x0[1]), model.dt);
+                        (
+                            TrackingCost::tracking(&spec.weights, model.dt, p.reference),
+                            x0,
+                            p.span,
+                        )
+                    }
+                }
+            }
             TaskKind::SwingUp {
                 target_angle,
                 target_velocity,
             } => (
                 TrackingCost::swing_up(&spec.weights, model.dt, n, target_angle, target_velocity),
-                State::zeros(),
+                spec.initial_state.unwrap_or(State::zeros()),
+                PhaseSpan::task_only(n),
             ),
         };
+        let gentle_limit = spec.phases.map_or(spec.motor_limit, |p| {
+            p.lead_in_motor_limit.min(spec.motor_limit)
+        });
         Self {
             dynamics,
             cost,
-            x0: spec.initial_state.unwrap_or(default_x0),
+            x0,
             motor_limit: spec.motor_limit,
+            span,
+            gentle_limit,
         }
+    }
+
+    /// Where the lead-in, the task and the end lie.
+    pub fn span(&self) -> PhaseSpan {
+        self.span
+    }
+
+    /// The motor limit of step k [N m]: the task's, or the gentle one of the lead-in and end.
+    pub fn motor_limit_at(&self, k: usize) -> f64 {
+        if k < self.span.tracking_start || k >= self.span.tracking_end {
+            self.gentle_limit
+        } else {
+            self.motor_limit
+        }
+    }
+
+    /// The motor limit outside the task [N m].
+    pub fn gentle_limit(&self) -> f64 {
+        self.gentle_limit
     }
 
     /// The dynamics.
@@ -171,15 +232,16 @@ impl Problem<3, 2> for HybridProblem {
     }
 
     #[inline]
-    fn bounds(&self, _k: usize, x: &State) -> Bounds<3, 2> {
+    fn bounds(&self, k: usize, x: &State) -> Bounds<3, 2> {
+        let motor_limit = self.motor_limit_at(k);
         let v = self.dynamics.valve_step_bounds(x);
         let mut d_lower = Matrix2x3::zeros();
         let mut d_upper = Matrix2x3::zeros();
         d_lower.set_row(0, &v.d_lower);
         d_upper.set_row(0, &v.d_upper);
         Bounds {
-            lower: Vector2::new(v.lower, -self.motor_limit),
-            upper: Vector2::new(v.upper, self.motor_limit),
+            lower: Vector2::new(v.lower, -motor_limit),
+            upper: Vector2::new(v.upper, motor_limit),
             d_lower,
             d_upper,
         }

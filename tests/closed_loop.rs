@@ -1,7 +1,7 @@
 //! Simulation in the loop without middleware: the simulated plant, the PAM converter and the
 //! motor stabilizer follow the planner's trajectories step for step, as the nodes do.
 
-use pe_hybrid::control::{closed_loop, MotorSettings, PamPiGains, PlannedTrajectory};
+use pe_hybrid::control::{closed_loop, MotorSettings, PamPiGains};
 use pe_hybrid::model::{ModelParams, PamMap};
 use pe_hybrid::plan::{plan, Plan};
 use pe_hybrid::plant::{SimConfig, SimPlant};
@@ -30,14 +30,7 @@ fn run(p: &Plan, motor_limit: f64, extra: usize) -> (f64, f64, Vec<closed_loop::
     let model = ModelParams::default();
     let n = p.solution.controls.len();
     let x0 = p.solution.states[0];
-    let traj = PlannedTrajectory {
-        plan_id: 1,
-        start: 0.0,
-        dt: model.dt,
-        states: p.solution.states[..n].to_vec(),
-        controls: p.solution.controls.clone(),
-        gains: p.solution.gains.clone(),
-    };
+    let traj = p.executable(1, 0.0);
     let hold = PamMap::new(&model.pam).pressure_for_torque(x0[2], x0[0]);
     let cfg = SimConfig {
         initial_angle: x0[0],

@@ -110,7 +110,7 @@ report() { # NAME REASON DETAIL...: while the nodes run, a dead node fails the c
 
 # --- a 2 Hz swing across the link ------------------------------------------------------------
 sleep 5
-swing=$("${ON_WS[@]}" "$BIN/pe_request" swing --freq 2 --json --timeout 30 2>>"$W/requests.err")
+swing=$("${ON_WS[@]}" "$BIN/pe_request" swing --freq 2 --json --timeout 60 2>>"$W/requests.err")
 report swing_across_link "$(verdict "$swing" '
 need(r.get("success") is True and r.get("executed") is True, "not executed: %s" % r.get("message"))
 need(r.get("samples") == 2500, "%s of 2500 samples" % r.get("samples"))
@@ -124,7 +124,7 @@ requests=1
     sleep 15
     peer_ws clients --count 1 --node /pe_arm/motor_stabilizer --service list_parameters --mapping cyclone >> "$W/param_clients.jsonl"
     sleep 15
-    timeout 60 "${ON_WS[@]}" "$BIN/pe_request" swing --freq 2 --no-settle --json --timeout 40 >> "$W/requests.jsonl" 2>>"$W/requests.err" && n=$((n + 1))
+    timeout 80 "${ON_WS[@]}" "$BIN/pe_request" swing --freq 2 --no-settle --json --timeout 60 >> "$W/requests.jsonl" 2>>"$W/requests.err" && n=$((n + 1))
     echo "$n" > "$W/requests.count"
   done
 ) &

@@ -4,74 +4,15 @@
 //! its fits, 5 mm of laxity and a finite tendon stiffness, where the nominal model has
 //! neither), with sensor noise and the I/O board's quantization; then the fits.
 
-use pe_hybrid::identify::excite::{run_on, Excitation, ExciteSettings};
+use pe_hybrid::identify::excite::{Excitation, ExciteSettings};
 use pe_hybrid::identify::{identify, validate, IdentifyError, IdentifySettings, Record};
 use pe_hybrid::model::ModelParams;
-use pe_hybrid::model::TorqueLimits;
 use pe_hybrid::plant::sim::NoiseConfig;
-use pe_hybrid::plant::{Measurement, SimConfig, SimPlant};
+use pe_hybrid::plant::{SimConfig, SimPlant};
 
-/// The true arm: params/arms/mismatched.yaml.
-fn true_arm() -> ModelParams {
-    let m = ModelParams::from_yaml(include_str!("../params/arms/mismatched.yaml")).unwrap();
-    let n = ModelParams::default();
-    assert!((m.arm.inertia / n.arm.inertia - 1.2).abs() < 1e-12);
-    assert!((m.arm.friction / n.arm.friction - 2.0).abs() < 1e-12);
-    assert!((m.arm.mass / n.arm.mass - 1.1).abs() < 1e-12);
-    assert!((m.valve.time_constant / n.valve.time_constant - 1.25).abs() < 1e-12);
-    assert_eq!(
-        (m.pam.force_scale, m.pam.laxity, m.pam.tendon_stiffness),
-        (0.85, 0.005, Some(4.0e5))
-    );
-    m
-}
-
-/// The board's resolution (params/hardware.yaml): encoder, load cell, pressure sensor.
-const ANGLE_COUNT: f64 = std::f64::consts::TAU / 20000.0;
-const FORCE_COUNT: f64 = 0.2;
-const PRESSURE_COUNT: f64 = 1.7e-5;
-
-fn quantize(x: f64, q: f64) -> f64 {
-    (x / q).round() * q
-}
-
-/// The I/O board's reading of a measurement: encoder, load cell and pressure sensor
-/// quantized; the PAM torque from the quantized force.
-fn board(truth: &ModelParams) -> impl FnMut(Measurement) -> Measurement {
-    let limits = TorqueLimits::new(&truth.limits);
-    let r = truth.pam.pulley_radius;
-    move |mut m| {
-        m.theta = quantize(m.theta, ANGLE_COUNT);
-        m.force = quantize(m.force, FORCE_COUNT);
-        m.pressure = quantize(m.pressure, PRESSURE_COUNT);
-        m.pam_torque = limits.saturate(r * m.force, m.theta).value;
-        m
-    }
-}
-
-/// Runs the excitation on `truth` (noise seed `seed`) and records what the bridge would.
-fn excitation_run(truth: &ModelParams, nominal: &ModelParams, seed: u64) -> Record {
-    let settings = ExciteSettings {
-        seed,
-        ..Default::default()
-    };
-    let e = Excitation::new(&settings, nominal).unwrap();
-    let config = SimConfig {
-        initial_angle: settings.center,
-        motor_limit: 300.0,
-        noise: NoiseConfig {
-            angle_std: 0.0,
-            velocity_std: 0.01,
-            pressure_std: 0.002,
-            force_std: 2.0,
-            seed,
-        },
-        ..Default::default()
-    };
-    let mut plant = SimPlant::new(truth, &config);
-    let samples = run_on(&mut plant, &e, nominal.dt, board(truth)).unwrap();
-    Record::from_samples(nominal.dt, &samples)
-}
+#[path = "common/arms.rs"]
+mod arms;
+use arms::{excitation_run, true_arm};
 
 #[test]
 fn identifies_an_arm_that_is_not_the_model() {
@@ -225,15 +166,19 @@ fn the_excite_plan_run_by_the_controllers_from_the_hanging_arm_identifies_the_ar
         ..Default::default()
     };
     let e = Excitation::new(&settings, &nominal).unwrap();
-    let plan = excite_plan(&e, &nominal, &State::new(0.0, 0.0, 0.0));
+    let plan = excite_plan(&e, &nominal, &State::new(0.0, 0.0, 0.0), 30.0);
     assert!(plan.lead_in >= 2.0 && (plan.reference[0].0).abs() < 1e-12);
     let trajectory = PlannedTrajectory {
-        plan_id: 1,
-        start: 0.0,
-        dt: plan.dt,
-        states: plan.states.clone(),
-        controls: plan.controls.clone(),
-        gains: plan.gains.clone(),
+        span: plan.span,
+        gentle_motor_limit: plan.gentle_motor_limit,
+        ..PlannedTrajectory::task_only(
+            1,
+            0.0,
+            plan.dt,
+            plan.states.clone(),
+            plan.controls.clone(),
+            plan.gains.clone(),
+        )
     };
     let config = SimConfig {
         noise: NoiseConfig {
@@ -247,17 +192,18 @@ fn the_excite_plan_run_by_the_controllers_from_the_hanging_arm_identifies_the_ar
     };
     let mut plant = SimPlant::new(&truth, &config);
     let n = plan.states.len();
+    // The plan, and 2 s after it.
     let run = closed_loop::run(
         &mut plant,
         &nominal,
         &trajectory,
         PamPiGains::default(),
         MotorSettings::default(),
-        n,
+        n + 500,
     )
     .unwrap();
     // Within the experiment's limits, and the lead-in gentle.
-    let lead = (plan.lead_in / plan.dt) as usize;
+    let lead = plan.span.tracking_start;
     let peak_lead = run[..lead]
         .iter()
         .map(|s| s.motor_torque.abs())
@@ -267,7 +213,25 @@ fn the_excite_plan_run_by_the_controllers_from_the_hanging_arm_identifies_the_ar
         peak_lead <= 30.0,
         "the lead-in's motor peak {peak_lead} N m"
     );
-    let worst = run
+    // The end lowers the arm within the gentle limit and leaves it at rest, hanging: after
+    // the plan, with both actuators off, it does not swing.
+    let end = plan.span.tracking_end;
+    let peak_end = run[end..n]
+        .iter()
+        .map(|s| s.motor_torque.abs())
+        .fold(0.0, f64::max);
+    println!("the end's motor peak: {peak_end:.2} N m");
+    assert!(peak_end <= 30.0, "the end's motor peak {peak_end} N m");
+    let after = &run[n..];
+    assert!(after.iter().all(|s| s.motor_torque == 0.0));
+    let swing = after.iter().map(|s| s.theta.abs()).fold(0.0, f64::max);
+    let rate = after.iter().map(|s| s.theta_dot.abs()).fold(0.0, f64::max);
+    println!("after the plan: |theta| <= {swing:.4} rad, |theta_dot| <= {rate:.4} rad/s");
+    assert!(
+        swing < 0.03 && rate < 0.1,
+        "a free swing after the plan: {swing} rad, {rate} rad/s"
+    );
+    let worst = run[..n]
         .iter()
         .zip(&plan.reference)
         .map(|(s, r)| (s.theta - r.0).abs())
@@ -277,7 +241,7 @@ fn the_excite_plan_run_by_the_controllers_from_the_hanging_arm_identifies_the_ar
         dt: plan.dt,
         ..Default::default()
     };
-    for s in &run[lead..] {
+    for s in &run[lead..end] {
         record.theta.push(s.measured.theta);
         record.pressure.push(s.measured.pressure);
         record.pressure_command.push(s.pressure_command);

@@ -29,15 +29,7 @@ fn a_control_step_from_sensor_packet_to_command_packet_allocates_nothing() {
         })
         .unwrap();
     let solved = plan(&model, &spec, &p.solver, |_| {}).unwrap();
-    let n = solved.solution.controls.len();
-    let traj = PlannedTrajectory {
-        plan_id: 1,
-        start: 0.0,
-        dt: model.dt,
-        states: solved.solution.states[..n].to_vec(),
-        controls: solved.solution.controls.clone(),
-        gains: solved.solution.gains.clone(),
-    };
+    let traj = solved.executable(1, 0.0);
     let cal = Calibration::default();
     let x0 = solved.solution.states[0];
     let mut arm = SimPlant::new(

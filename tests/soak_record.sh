@@ -30,7 +30,7 @@ sleep 2
 end=$((SECONDS + MIN * 60))
 requests=0
 while ((SECONDS < end - 10)); do
-  "$BIN/pe_request" swing --freq 2 --json --timeout 20 >> "$W/requests.jsonl" 2>>"$W/requests.err" && requests=$((requests + 1))
+  "$BIN/pe_request" swing --freq 2 --json --timeout 45 >> "$W/requests.jsonl" 2>>"$W/requests.err" && requests=$((requests + 1))
   left=$((end - SECONDS)); ((left > 0)) && sleep $((left < 30 ? left : 30))
 done
 while ((SECONDS < end)); do sleep 1; done

@@ -13,3 +13,7 @@ float64[] tau_motor         # planned motor torque [N m]
 float64[] theta_ref         # reference angle [rad]
 float64[] theta_dot_ref     # reference velocity [rad/s]
 float64[] feedback_gains    # L_k, 2x3 row-major per step: [du1; dtau_m] = L_k [dtheta; dtheta_dot; dtau_p]
+uint32 tracking_start       # steps [0, tracking_start) are the lead-in
+uint32 tracking_end         # steps [tracking_end, N) are the controlled end (N: none)
+float64 gentle_motor_limit  # |tau_m| limit in the lead-in and the end [N m]; 0 = none
+bool hold_at_end            # after step N-1 the controllers keep holding its state

@@ -19,6 +19,14 @@ pub struct HybridTrajectory {
     pub theta_ref: Vec<f64>,
     pub theta_dot_ref: Vec<f64>,
     pub feedback_gains: Vec<f64>,
+    /// Steps `[0, tracking_start)` are the lead-in.
+    pub tracking_start: u32,
+    /// Steps `[tracking_end, N)` are the controlled end.
+    pub tracking_end: u32,
+    /// |tau_m| in the lead-in and the end [N m]; 0 = none.
+    pub gentle_motor_limit: f64,
+    /// After step N-1 the controllers keep holding its state.
+    pub hold_at_end: bool,
 }
 ros_type!(HybridTrajectory, "pe_hybrid_msgs", "HybridTrajectory");
 
@@ -61,6 +69,18 @@ impl HybridTrajectory {
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
                 return Err(format!("{name}[{i}] = {} is not finite", v[i]));
             }
+        }
+        let (start, end) = (self.tracking_start as usize, self.tracking_end as usize);
+        if start > end || end > n {
+            return Err(format!(
+                "tracking_start = {start} and tracking_end = {end} must satisfy 0 <= start <= end <= N = {n}"
+            ));
+        }
+        if !(self.gentle_motor_limit.is_finite() && self.gentle_motor_limit >= 0.0) {
+            return Err(format!(
+                "gentle_motor_limit = {} must be finite and >= 0 (0 = none)",
+                self.gentle_motor_limit
+            ));
         }
         Ok(())
     }

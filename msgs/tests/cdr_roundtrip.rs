@@ -59,6 +59,10 @@ fn every_type_round_trips() {
         theta_ref: vec![0.1, 0.2],
         theta_dot_ref: vec![0.0, 1.0],
         feedback_gains: (0..12).map(f64::from).collect(),
+        tracking_start: 1,
+        tracking_end: 2,
+        gentle_motor_limit: 30.0,
+        hold_at_end: true,
     });
     roundtrip(&PamState {
         header: header(),
@@ -174,6 +178,10 @@ fn msg_files_list_the_rust_fields_in_order() {
             "theta_ref",
             "theta_dot_ref",
             "feedback_gains",
+            "tracking_start",
+            "tracking_end",
+            "gentle_motor_limit",
+            "hold_at_end",
         ],
     );
     check(

@@ -3,6 +3,7 @@
 use crate::ros::time::{to_seconds, to_time};
 use nalgebra::Matrix2x3;
 use pe_hybrid::control::PlannedTrajectory;
+use pe_hybrid::phases::PhaseSpan;
 use pe_hybrid::plan::Plan;
 use pe_hybrid::{Control, State};
 use pe_hybrid_msgs::{Header, HybridTrajectory};
@@ -18,6 +19,7 @@ pub fn trajectory_msg(plan: &Plan, plan_id: u64, start: Option<f64>) -> HybridTr
         &s.controls,
         &s.gains,
         &plan.reference[..n],
+        (plan.span, plan.gentle_motor_limit),
         plan_id,
         start,
     )
@@ -36,18 +38,22 @@ pub fn excite_msg(
         &plan.controls,
         &plan.gains,
         &plan.reference,
+        (plan.span, plan.gentle_motor_limit),
         plan_id,
         start,
     )
 }
 
-/// The message of N steps: x_k, u_k, L_k and the reference at k < N.
+/// The message of N steps: x_k, u_k, L_k and the reference at k < N, with its phases and
+/// the motor limit outside the task.
+#[allow(clippy::too_many_arguments)]
 fn steps_msg(
     dt: f64,
     states: &[State],
     controls: &[Control],
     gains: &[Matrix2x3<f64>],
     reference: &[(f64, f64)],
+    (span, gentle): (PhaseSpan, f64),
     plan_id: u64,
     start: Option<f64>,
 ) -> HybridTrajectory {
@@ -73,6 +79,10 @@ fn steps_msg(
                 [a[0], a[1], a[2], b[0], b[1], b[2]]
             })
             .collect(),
+        tracking_start: span.tracking_start as u32,
+        tracking_end: span.tracking_end as u32,
+        gentle_motor_limit: if gentle.is_finite() { gentle } else { 0.0 },
+        hold_at_end: span.hold_at_end,
     }
 }
 
@@ -99,6 +109,16 @@ pub fn planned_trajectory(msg: &HybridTrajectory) -> Result<Option<PlannedTrajec
         gains: (0..n)
             .map(|k| Matrix2x3::from_row_slice(&g[6 * k..6 * k + 6]))
             .collect(),
+        span: PhaseSpan {
+            tracking_start: msg.tracking_start as usize,
+            tracking_end: msg.tracking_end as usize,
+            hold_at_end: msg.hold_at_end,
+        },
+        gentle_motor_limit: if msg.gentle_motor_limit > 0.0 {
+            msg.gentle_motor_limit
+        } else {
+            f64::INFINITY
+        },
     }))
 }
 
@@ -147,5 +167,53 @@ mod tests {
         assert!(planned_trajectory(&bad)
             .unwrap_err()
             .contains("theta has 49"));
+        let mut bad = msg.clone();
+        bad.tracking_end = 51;
+        assert!(planned_trajectory(&bad)
+            .unwrap_err()
+            .contains("tracking_end = 51"));
+    }
+
+    #[test]
+    fn phases_survive_the_message() {
+        let p = Preset::builtin("paper-deg").unwrap();
+        let mut spec = p
+            .to_spec(&Overrides {
+                duration: Some(0.5),
+                ..Default::default()
+            })
+            .unwrap();
+        spec.initial_state = Some(State::zeros());
+        spec.phases = Some(pe_hybrid::phases::PhaseSettings::default());
+        let pl = plan(&ModelParams::default(), &spec, &p.solver, |_| {}).unwrap();
+        assert!(pl.span.tracking_start > 0 && pl.span.tracking_end < pl.solution.controls.len());
+        let back = planned_trajectory(&trajectory_msg(&pl, 5, Some(3.0)))
+            .unwrap()
+            .unwrap();
+        assert_eq!(back.span, pl.span);
+        assert_eq!(back.gentle_motor_limit, 30.0);
+        assert_eq!(
+            back.step_at(3.0).unwrap().phase,
+            pe_hybrid::phases::Phase::LeadIn
+        );
+        // Without phases: no gentle limit on the wire, none back.
+        let plain = plan(
+            &ModelParams::default(),
+            &Preset::builtin("paper-deg")
+                .unwrap()
+                .to_spec(&Overrides {
+                    duration: Some(0.2),
+                    ..Default::default()
+                })
+                .unwrap(),
+            &p.solver,
+            |_| {},
+        )
+        .unwrap();
+        let msg = trajectory_msg(&plain, 6, Some(3.0));
+        assert_eq!(
+            (msg.gentle_motor_limit, msg.tracking_start, msg.tracking_end),
+            (0.0, 0, 50)
+        );
     }
 }

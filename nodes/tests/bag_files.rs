@@ -86,6 +86,10 @@ fn sample() -> (Vec<TopicInfo>, Vec<BagMessage>) {
         theta_ref: (0..400).map(|k| (k as f64 * 0.01).sin()).collect(),
         theta_dot_ref: vec![0.0; 400],
         feedback_gains: vec![0.1; 2400],
+        tracking_start: 50,
+        tracking_end: 350,
+        gentle_motor_limit: 30.0,
+        hold_at_end: false,
     };
     msgs.push(BagMessage {
         topic: 2,

@@ -150,7 +150,16 @@ fn lockstep_swing_tracks_and_swing_up_is_held_at_the_top() {
         pmin >= 0.0 && pmax <= 0.6,
         "pressure commands outside the regulator range: [{pmin}, {pmax}]"
     );
-    assert_eq!(r["pressure_commands"], 2500, "{r}");
+    // Every step of the plan (its lead-in, the task and its end) got a pressure command.
+    assert_eq!(r["pressure_commands"], r["n_steps"], "{r}");
+    assert!(
+        r["n_steps"].as_u64().unwrap() > 2500,
+        "no lead-in or end: {r}"
+    );
+    // From the hanging arm: a gentle lead-in, and at rest, hanging, after the end.
+    assert!(r["lead_in_max_motor"].as_f64().unwrap() <= 30.0, "{r}");
+    assert!(r["end_max_motor"].as_f64().unwrap() <= 30.0, "{r}");
+    assert!(r["after_max_speed"].as_f64().unwrap() < 0.05, "{r}");
 
     let r = request(31, &["swing-up"]);
     assert_eq!(r["success"], true, "{r}");
@@ -644,4 +653,29 @@ fn an_excitation_run_through_the_suite_identifies_an_arm_that_is_not_the_model()
     assert!((m.pam.laxity - t.pam.laxity).abs() <= 0.001, "{log}");
     let k = m.pam.tendon_stiffness.expect("a tendon spring found");
     assert!(rel(k, t.pam.tendon_stiffness.unwrap()) <= 0.2, "{log}");
+
+    // The whole suite on the identified model (the bridge's suite model too), the arm still
+    // the mismatched one: the 2 Hz swing from the hanging arm meets the paper's aims.
+    let mut suite = Suite::start(37, true, &[]);
+    let model = format!("model_file:={}", out.display());
+    for n in ["planner", "pam_converter", "motor_stabilizer"] {
+        suite.spawn_with(n, std::slice::from_ref(&model));
+    }
+    suite.spawn_with(
+        "plant_bridge",
+        &[
+            model.clone(),
+            format!("sim_model_file:={}", params("arms/mismatched.yaml")),
+            "sim.noise.pressure_std:=0.002".into(),
+            "sim.noise.force_std:=2.0".into(),
+            "sim.noise.velocity_std:=0.01".into(),
+        ],
+    );
+    let r = request(37, &["swing", "--freq", "2"]);
+    println!("2 Hz on the identified model: {r}");
+    assert_eq!(r["success"], true, "{r}");
+    assert!(r["max_abs_error"].as_f64().unwrap() <= 0.1, "{r}");
+    assert!(r["rms_error"].as_f64().unwrap() <= 0.02, "{r}");
+    assert!(r["lead_in_max_motor"].as_f64().unwrap() <= 30.0, "{r}");
+    assert!(r["after_max_speed"].as_f64().unwrap() < 0.05, "{r}");
 }

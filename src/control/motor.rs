@@ -93,8 +93,20 @@ impl MotorController {
     }
 
     fn output(&self, feedforward: f64, feedback: f64, mode: MotorMode) -> MotorOutput {
+        self.output_within(feedforward, feedback, mode, None)
+    }
+
+    fn output_within(
+        &self,
+        feedforward: f64,
+        feedback: f64,
+        mode: MotorMode,
+        step_limit: Option<f64>,
+    ) -> MotorOutput {
         let raw = feedforward + feedback;
-        let lim = self.settings.motor_limit;
+        let lim = step_limit.map_or(self.settings.motor_limit, |l| {
+            l.min(self.settings.motor_limit)
+        });
         let torque = if raw.is_finite() {
             raw.clamp(-lim, lim)
         } else {
@@ -122,7 +134,8 @@ impl MotorController {
     }
 
     /// One control period at measured state `x` (theta, theta_dot, measured PAM torque), with
-    /// the plan's current step, or `None` when no plan step holds now.
+    /// the plan's current step, or `None` when no plan step holds now. A step's own motor
+    /// limit (the lead-in's and the end's) bounds the torque as well.
     pub fn next(&mut self, x: &State, step: Option<&PlanStep>) -> MotorOutput {
         let near = self.near_upright(x[0]);
         let lqr = || self.lqr.torque(x[0], x[1]);
@@ -131,11 +144,11 @@ impl MotorController {
                 let ff = s.control[1];
                 if near {
                     self.holding = true;
-                    self.output(ff, lqr(), MotorMode::Lqr)
+                    self.output_within(ff, lqr(), MotorMode::Lqr, s.motor_limit)
                 } else {
                     self.holding = false;
                     let fb = (s.gain.row(1) * (x - s.state))[0];
-                    self.output(ff, fb, MotorMode::Plan)
+                    self.output_within(ff, fb, MotorMode::Plan, s.motor_limit)
                 }
             }
             None if self.holding && near => self.output(0.0, lqr(), MotorMode::Lqr),
@@ -164,6 +177,8 @@ mod tests {
             state: State::new(0.5, 0.0, 0.0),
             control: Control::new(0.0, 2.0),
             gain: Matrix2x3::new(0.0, 0.0, 0.0, -100.0, -10.0, 0.0),
+            phase: crate::phases::Phase::Tracking,
+            motor_limit: None,
         };
         let out = c.next(&State::new(0.51, 0.0, 0.0), Some(&step));
         assert_eq!(out.mode, MotorMode::Plan);
@@ -187,5 +202,20 @@ mod tests {
         );
         let out = c.next(&State::new(f64::NAN, 0.0, 0.0), Some(&step));
         assert_eq!(out.torque, 0.0);
+        // A step's own limit (a lead-in's) is the tighter one.
+        let gentle = PlanStep {
+            motor_limit: Some(3.0),
+            ..step
+        };
+        let out = c.next(&State::new(1.5, 0.0, 0.0), Some(&gentle));
+        assert!(out.saturated && out.torque == -3.0, "{out:?}");
+        let loose = PlanStep {
+            motor_limit: Some(50.0),
+            ..step
+        };
+        assert_eq!(
+            c.next(&State::new(1.5, 0.0, 0.0), Some(&loose)).torque,
+            -10.0
+        );
     }
 }

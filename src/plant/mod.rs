@@ -7,7 +7,7 @@
 pub mod noise;
 pub mod sim;
 
-pub use sim::{SimConfig, SimPlant};
+pub use sim::{SimConfig, SimPlant, TorquePulse};
 
 /// What the controllers send to the arm each period.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -41,6 +41,30 @@ impl Default for NoiseConfig {
     }
 }
 
+/// A torque pushed on the joint from outside (a person, a bump): `torque` over plant time
+/// `[start, start + duration)`, held over each sample. The default pushes nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct TorquePulse {
+    /// [s] on the plant clock.
+    pub start: f64,
+    /// [s]; 0 = no pulse.
+    pub duration: f64,
+    /// [N m], positive toward larger angles.
+    pub torque: f64,
+}
+
+impl TorquePulse {
+    /// The external torque over the sample starting at `t`.
+    pub fn torque_at(&self, t: f64) -> f64 {
+        if self.duration > 0.0 && t >= self.start && t < self.start + self.duration {
+            self.torque
+        } else {
+            0.0
+        }
+    }
+}
+
 /// Simulation settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -56,6 +80,8 @@ pub struct SimConfig {
     /// Initial PAM pressure [MPa].
     pub initial_pressure: f64,
     pub noise: NoiseConfig,
+    /// A push from outside (tests of recovery).
+    pub pulse: TorquePulse,
 }
 
 impl Default for SimConfig {
@@ -67,6 +93,7 @@ impl Default for SimConfig {
             initial_velocity: 0.0,
             initial_pressure: 0.0,
             noise: NoiseConfig::default(),
+            pulse: TorquePulse::default(),
         }
     }
 }
@@ -85,6 +112,8 @@ pub struct SimPlant {
     command: Command,
     locked: Option<f64>,
     noise: Gaussian,
+    /// The external torque of the current sample [N m].
+    external: f64,
 }
 
 impl SimPlant {
@@ -105,6 +134,7 @@ impl SimPlant {
             },
             locked: None,
             noise: Gaussian::new(config.noise.seed),
+            external: 0.0,
         }
     }
 
@@ -148,7 +178,7 @@ impl SimPlant {
         }
         let (tau_pam, _) = self.pam_output(pressure, theta);
         let a = &self.model.arm;
-        let accel = (tau_pam + self.command.motor_torque - a.friction * theta_dot
+        let accel = (tau_pam + self.command.motor_torque + self.external - a.friction * theta_dot
             + self.model.gravity_sign() * self.model.mgl() * theta.sin())
             / a.inertia;
         [theta_dot, accel, p_dot]
@@ -223,6 +253,7 @@ impl Plant for SimPlant {
         }
         let n = self.config.substeps.max(1);
         let h = dt / n as f64;
+        self.external = self.config.pulse.torque_at(self.time);
         let mut s = [self.theta, self.theta_dot, self.pressure];
         for _ in 0..n {
             s = self.rk4(s, h);

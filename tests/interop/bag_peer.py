@@ -90,7 +90,8 @@ def write(a):
             theta=f64([math.sin(k / 50) for k in range(m)]), theta_dot=f64([0.5] * m),
             tau_pam=f64([1.5] * m), u_pam=f64([0.0] * m), tau_motor=f64([-0.25] * m),
             theta_ref=f64([math.sin(k / 50) for k in range(m)]), theta_dot_ref=f64([0.0] * m),
-            feedback_gains=f64([0.125] * (6 * m))))
+            feedback_gains=f64([0.125] * (6 * m)), tracking_start=50, tracking_end=350,
+            gentle_motor_limit=30.0, hold_at_end=False))
         for k in range(n):
             lt = t0 + 1_000_000 + k * 4_000_000
             put(f"{NS}/joint_states", lt, T["sensor_msgs/msg/JointState"](

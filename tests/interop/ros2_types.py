@@ -74,6 +74,10 @@ class HybridTrajectory(IdlStruct, typename="pe_hybrid_msgs::msg::dds_::HybridTra
     theta_ref: F64s = _f64s()
     theta_dot_ref: F64s = _f64s()
     feedback_gains: F64s = _f64s()  # 6 per step (2x3, row-major)
+    tracking_start: uint32 = 0
+    tracking_end: uint32 = 0
+    gentle_motor_limit: float64 = 0.0
+    hold_at_end: bool = False
 
 
 # --- pe_hybrid_msgs/srv/PlanTrajectory, rmw_cyclonedds_cpp framing -------------------------

@@ -1,6 +1,8 @@
 //! `pe_request`: asks the planner for a trajectory through its service, waits for it on the
 //! trajectory topic, and (with `--execute`, the default) watches the arm follow it, then
-//! prints the closed-loop tracking result.
+//! prints the closed-loop tracking result: over the task's steps (after the lead-in, before
+//! the controlled end), the motor peaks of the lead-in and the end, and how the arm came to
+//! rest (docs/model.md §12).
 //!
 //! ```text
 //! pe_request swing --freq 2 [--preset P] [--duration T] [--no-execute] [--json] [--ros-args ...]
@@ -12,6 +14,7 @@ use clap::{Parser, Subcommand};
 use futures::StreamExt;
 use pe_hybrid_msgs::*;
 use pe_hybrid_nodes::nodes::{run_main, NodeError};
+use pe_hybrid_nodes::report::execution_score::{ExecutionScore, PhaseTimes, Scorer};
 use pe_hybrid_nodes::ros::args::RosArgs;
 use pe_hybrid_nodes::ros::params::NoParams;
 use pe_hybrid_nodes::ros::time::to_seconds;
@@ -42,7 +45,7 @@ struct Cli {
         allow_negative_numbers = true
     )]
     duration: f64,
-    /// After the plan ends, keep watching this long [s] (swing-up default 2).
+    /// After the plan ends, keep watching this long [s] (default 2).
     #[arg(long, global = true)]
     hold: Option<f64>,
     /// Print the result as one JSON object.
@@ -99,14 +102,11 @@ struct Outcome {
     solve_time: f64,
     n_steps: u32,
     executed: bool,
-    samples: usize,
-    rms_error: f64,
-    max_abs_error: f64,
+    #[serde(flatten)]
+    score: ExecutionScore,
     pressure_min: f64,
     pressure_max: f64,
     pressure_commands: usize,
-    final_theta: f64,
-    final_theta_dot: f64,
     hold_seconds: f64,
     hold_max_abs_error: f64,
     /// The last reference angle (the swing-up's target).
@@ -133,11 +133,17 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
     let p_sub = rn
         .subscription::<PressureCommand>(topics::PRESSURE_COMMAND, qos::reliable(10_000))
         .map_err(cfg)?;
+    let m_sub = rn
+        .subscription::<MotorCommand>(topics::MOTOR_COMMAND, qos::reliable(10_000))
+        .map_err(cfg)?;
+    let pam_sub = rn
+        .subscription::<PamState>(topics::PAM_STATE, qos::reliable(10_000))
+        .map_err(cfg)?;
     rn.spin().map_err(cfg)?;
-    let (task, is_swing_up) = match &cli.task {
-        Task::Swing { .. } => ("swing", false),
-        Task::SwingUp { .. } => ("swing_up", true),
-        Task::Excite { .. } => ("excite", false),
+    let task = match &cli.task {
+        Task::Swing { .. } => "swing",
+        Task::SwingUp { .. } => "swing_up",
+        Task::Excite { .. } => "excite",
     };
     let mut req = PlanTrajectoryRequest {
         task: task.into(),
@@ -173,6 +179,8 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
     // Subscribe before asking, so nothing is missed.
     let mut states = Box::pin(js_sub.async_stream());
     let mut pcmds = Box::pin(p_sub.async_stream());
+    let mut mcmds = Box::pin(m_sub.async_stream());
+    let mut pams = Box::pin(pam_sub.async_stream());
     let mut trajs = Box::pin(traj_sub.async_stream());
 
     tokio::time::timeout_at(deadline, client.wait_for_service(&rn.node))
@@ -245,12 +253,13 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
         return Ok(out);
     }
     out.executed = true;
-    let start = to_seconds(&traj.header.stamp);
-    let end = start + traj.len() as f64 * traj.dt;
-    let hold = cli.hold.unwrap_or(if is_swing_up { 2.0 } else { 0.0 });
+    let times = PhaseTimes::of(&traj);
+    let (start, end) = (times.start, times.end);
+    // Watched after the plan: a swing-up's hold at the top, a swing's rest.
+    let hold = cli.hold.unwrap_or(2.0);
     let target = traj.theta_ref.last().copied().unwrap_or(0.0);
     out.target = target;
-    let mut sum2 = 0.0;
+    let mut scorer = Scorer::new(times, traj.theta_ref.clone());
     loop {
         tokio::select! {
             _ = tokio::time::sleep_until(deadline) => return Err(timeout("the execution to finish")),
@@ -262,20 +271,17 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
                     out.pressure_commands += 1;
                 }
             }
+            Some(Ok((c, _))) = mcmds.next() => {
+                if c.plan_id == reply.plan_id {
+                    scorer.motor(to_seconds(&c.header.stamp), c.torque);
+                }
+            }
+            Some(Ok((p, _))) = pams.next() => scorer.pam(to_seconds(&p.header.stamp), p.torque),
             Some(Ok((m, _))) = states.next() => {
                 let t = to_seconds(&m.header.stamp);
                 let (Some(&theta), Some(&theta_dot)) = (m.position.first(), m.velocity.first()) else { continue };
-                if t >= start && t < end {
-                    let k = (((t - start) / traj.dt) + 1e-6).floor() as usize;
-                    if let Some(r) = traj.theta_ref.get(k) {
-                        let e = theta - r;
-                        sum2 += e * e;
-                        out.max_abs_error = out.max_abs_error.max(e.abs());
-                        out.samples += 1;
-                    }
-                    out.final_theta = theta;
-                    out.final_theta_dot = theta_dot;
-                } else if t >= end && t < end + hold {
+                scorer.joint_state(t, theta, theta_dot);
+                if t >= end && t < end + hold {
                     out.hold_max_abs_error = out.hold_max_abs_error.max((theta - target).abs());
                     out.hold_seconds = t - end;
                 } else if t >= end + hold {
@@ -284,11 +290,7 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
             }
         }
     }
-    out.rms_error = if out.samples > 0 {
-        (sum2 / out.samples as f64).sqrt()
-    } else {
-        f64::NAN
-    };
+    out.score = scorer.score();
     Ok(out)
 }
 
@@ -334,15 +336,20 @@ fn main() -> std::process::ExitCode {
             println!("planner refused: {}", out.message);
         } else {
             println!("{}", out.message);
+            let s = &out.score;
             if out.executed && !swing_up {
                 println!(
-                    "executed plan {}: {} samples, closed-loop RMS tracking error {:.4} rad (max {:.4}), pressure commands in [{:.3}, {:.3}] MPa, final state [{:.4} rad, {:.4} rad/s]",
-                    out.plan_id, out.samples, out.rms_error, out.max_abs_error, out.pressure_min, out.pressure_max, out.final_theta, out.final_theta_dot,
+                    "executed plan {}: {} samples of the task, closed-loop RMS tracking error {:.4} rad (max {:.4}), PAM share {:.1} %, pressure commands in [{:.3}, {:.3}] MPa, state at the task's end [{:.4} rad, {:.4} rad/s]",
+                    out.plan_id, s.samples, s.rms_error, s.max_abs_error, 100.0 * s.pam_share, out.pressure_min, out.pressure_max, s.final_theta, s.final_theta_dot,
+                );
+                println!(
+                    "  lead-in {:.1} s (motor peak {:.1} N m), end {:.1} s (motor peak {:.1} N m); at rest {:.2} s after the task; in the {:.1} s after the plan: speed <= {:.3} rad/s, moved <= {:.4} rad",
+                    s.lead_in_seconds, s.lead_in_max_motor, s.end_seconds, s.end_max_motor, s.rest_after, s.after_seconds, s.after_max_speed, s.after_max_drift,
                 );
             } else if out.executed {
                 println!(
-                    "executed plan {}: {} samples, final state [{:.4} rad, {:.4} rad/s] ({:+.4} rad from the target), pressure commands in [{:.3}, {:.3}] MPa; then held {:.1} s within {:.4} rad of the target",
-                    out.plan_id, out.samples, out.final_theta, out.final_theta_dot, out.final_theta - out.target, out.pressure_min, out.pressure_max, out.hold_seconds, out.hold_max_abs_error
+                    "executed plan {}: {} samples, final state [{:.4} rad, {:.4} rad/s] ({:+.4} rad from the target), PAM share {:.1} %, pressure commands in [{:.3}, {:.3}] MPa; then held {:.1} s within {:.4} rad of the target",
+                    out.plan_id, s.samples, s.final_theta, s.final_theta_dot, s.final_theta - out.target, 100.0 * s.pam_share, out.pressure_min, out.pressure_max, out.hold_seconds, out.hold_max_abs_error
                 );
             }
         }

@@ -131,6 +131,8 @@ pub async fn run<L: ControlLaw>(
     let mut last_state: Option<(Instant, Header, f64)> = None;
     let mut stale = false;
     let mut last_plan_id = 0;
+    // A plan taken before any joint state: checked against the first one's time.
+    let mut plan_unchecked = false;
     loop {
         tokio::select! {
             // Biased: a step's PAM state is taken before its joint state when both are ready.
@@ -160,7 +162,14 @@ pub async fn run<L: ControlLaw>(
             Some(r) = trajs.next() => match r {
                 Ok((m, _)) => match planned_trajectory(&m) {
                     Ok(Some(p)) => {
-                        if p.plan_id != last_plan_id {
+                        let now = last_state.as_ref().map(|s| s.2);
+                        if p.plan_id != last_plan_id && now.is_some_and(|now| now >= p.end()) {
+                            // A latched plan from before this node started (or one that came
+                            // too late): a plan that holds its end would otherwise pull the arm
+                            // back to where that plan left it, long after.
+                            log.info(&format!("plan {} ended before it arrived: not followed", p.plan_id));
+                            last_plan_id = p.plan_id;
+                        } else if p.plan_id != last_plan_id {
                             log.info(&format!("plan {} ({} steps) starts at t = {:.3} s", p.plan_id, p.len(), p.start));
                             if let Some((_, _, now)) = &last_state {
                                 if *now > p.start {
@@ -172,6 +181,8 @@ pub async fn run<L: ControlLaw>(
                             }
                             last_plan_id = p.plan_id;
                             law.new_plan(&p);
+                            // Without a joint state yet, the first one decides.
+                            plan_unchecked = now.is_none();
                             plan = Some(p);
                         }
                     }
@@ -209,8 +220,12 @@ pub async fn run<L: ControlLaw>(
                     log.info("joint states are back: resuming");
                     stale = false;
                 }
+                if std::mem::take(&mut plan_unchecked) && plan.as_ref().is_some_and(|p| t >= p.end()) {
+                    log.info(&format!("plan {} ended before this node saw the arm: not followed", plan.as_ref().map_or(0, |p| p.plan_id)));
+                    plan = None;
+                }
                 // A plan that has ended is dropped.
-                if plan.as_ref().is_some_and(|p| t >= p.end()) {
+                if plan.as_ref().is_some_and(|p| p.finished(t)) {
                     log.info(&format!("plan {} finished", plan.as_ref().map_or(0, |p| p.plan_id)));
                     plan = None;
                 }

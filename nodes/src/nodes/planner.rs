@@ -13,6 +13,7 @@ use futures::{FutureExt, StreamExt};
 use pe_hybrid::identify::excite::{Excitation, ExciteSettings};
 use pe_hybrid::identify::excite_plan::excite_plan;
 use pe_hybrid::model::ModelParams;
+use pe_hybrid::phases::PhaseSettings;
 use pe_hybrid::plan::plan;
 use pe_hybrid::preset::{Overrides, Preset, TaskType};
 use pe_hybrid::State;
@@ -34,6 +35,9 @@ pub struct PlannerParams {
     pub execute_lead: f64,
     /// A joint state older than this (wall time) is not the arm's current state [s].
     pub state_timeout: f64,
+    /// An executed swing's lead-in and controlled end, and the gentle motor limit of both
+    /// (also the excite task's lead-in and end) (docs/model.md §12).
+    pub phases: PhaseSettings,
     pub model: ModelParams,
 }
 
@@ -45,6 +49,7 @@ impl Default for PlannerParams {
             max_duration: 30.0,
             execute_lead: 0.2,
             state_timeout: 1.0,
+            phases: PhaseSettings::default(),
             model: ModelParams::default(),
         }
     }
@@ -81,6 +86,9 @@ impl NodeParams for PlannerParams {
         )?;
         range("execute_lead", self.execute_lead, 0.0, 10.0)?;
         range("state_timeout", self.state_timeout, 0.0, 60.0)?;
+        self.phases
+            .validate()
+            .map_err(|e| format!("parameter {}", e.replacen('`', "`phases.", 1)))?;
         self.model.validate().map_err(|e| format!("model.{e}"))
     }
 }
@@ -251,21 +259,43 @@ struct Solved {
 }
 
 /// Solves `request` from `x0` (the arm's state when it is to be executed) on `model`
-/// (blocking: run it off the executor). The message is stamped by the caller.
-fn solve(request: &Request, x0: Option<State>, model: &ModelParams) -> Result<Solved, String> {
+/// (blocking: run it off the executor). An executed swing gets the lead-in and end of
+/// `phases`. The message is stamped by the caller.
+fn solve(
+    request: &Request,
+    x0: Option<State>,
+    model: &ModelParams,
+    phases: &PhaseSettings,
+) -> Result<Solved, String> {
     match request {
         Request::Plan(p) => {
             let (preset, overrides) = &**p;
             let mut spec = preset.to_spec(overrides).expect("checked by interpret");
             if let Some(x) = x0 {
                 spec.initial_state = Some(x);
+                spec.phases = Some(*phases);
             }
             let p =
                 plan(model, &spec, &preset.solver, |_| {}).map_err(|e| format!("solver: {e}"))?;
             let m = p.metrics;
+            let phased =
+                p.span.tracking_start > 0 || p.span.tracking_end < p.solution.controls.len();
+            let what = if phased {
+                format!(
+                    "{} with preset {} ({:.1} s lead-in, {:.1} s end: {}; motor peak {:.1} N m outside the task)",
+                    preset.task.name(),
+                    preset.name,
+                    p.span.tracking_start as f64 * p.dt,
+                    (p.solution.controls.len() - p.span.tracking_end) as f64 * p.dt,
+                    if p.span.hold_at_end { "hold" } else { "rest" },
+                    m.peak_gentle_motor_torque
+                )
+            } else {
+                format!("{} with preset {}", preset.task.name(), preset.name)
+            };
             Ok(Solved {
                 msg: trajectory_msg(&p, 0, None),
-                what: format!("{} with preset {}", preset.task.name(), preset.name),
+                what,
                 n_steps: p.solution.controls.len(),
                 cost: m.cost,
                 iterations: m.iterations,
@@ -278,7 +308,7 @@ fn solve(request: &Request, x0: Option<State>, model: &ModelParams) -> Result<So
             let t = Instant::now();
             let e = Excitation::new(settings, model).map_err(|e| e.to_string())?;
             let x = x0.unwrap_or(State::new(settings.center, 0.0, 0.0));
-            let p = excite_plan(&e, model, &x);
+            let p = excite_plan(&e, model, &x, phases.lead_in_motor_limit);
             Ok(Solved {
                 msg: excite_msg(&p, 0, None),
                 what: format!(
@@ -425,8 +455,8 @@ pub async fn run() -> Result<(), NodeError> {
                             } else {
                                 None
                             };
-                            let model = params.model;
-                            let solved = tokio::task::spawn_blocking(move || solve(&request, x0, &model)).await;
+                            let (model, phases) = (params.model, params.phases);
+                            let solved = tokio::task::spawn_blocking(move || solve(&request, x0, &model, &phases)).await;
                             match solved {
                                 Ok(Ok(p)) => {
                                     next_id += 1;

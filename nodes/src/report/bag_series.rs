@@ -4,9 +4,10 @@
 //! to each joint state by stamp (each command carries the stamp of the state it answers).
 //! Where a value is missing (no plan running, no command yet) the series holds NaN.
 
-use super::plot::Series;
+use super::plot::{phase_spans, Series};
 use crate::bag::codec::{self, Kind};
 use crate::bag::BagReader;
+use pe_hybrid::phases::PhaseSpan;
 use pe_hybrid_msgs::{HybridTrajectory, JointState, MotorCommand, PamState, PressureCommand};
 use std::collections::HashMap;
 
@@ -15,6 +16,7 @@ struct Plan {
     dt: f64,
     theta_ref: Vec<f64>,
     tau_pam: Vec<f64>,
+    span: PhaseSpan,
 }
 
 /// The series of the run in `bag`; an error if it holds no joint states, or a message
@@ -53,6 +55,11 @@ pub fn series_from_bag(bag: &mut BagReader) -> Result<Series, String> {
                     plans.push(Plan {
                         start,
                         dt: h.dt,
+                        span: PhaseSpan {
+                            tracking_start: h.tracking_start as usize,
+                            tracking_end: h.tracking_end as usize,
+                            hold_at_end: h.hold_at_end,
+                        },
                         theta_ref: h.theta_ref,
                         tau_pam: h.tau_pam,
                     });
@@ -102,6 +109,13 @@ pub fn series_from_bag(bag: &mut BagReader) -> Result<Series, String> {
             (states[states.len() - 1].0 - t0) as f64 * 1e-9,
             plans.len()
         ),
+        phases: plans
+            .iter()
+            .flat_map(|p| {
+                let start = (p.start - t0) as f64 * 1e-9;
+                phase_spans(start, p.dt, p.theta_ref.len(), &p.span)
+            })
+            .collect(),
         ..Series::default()
     };
     for &(stamp, theta) in &states {

@@ -52,6 +52,7 @@ fn draw_on<DB: DrawingBackend>(
             ("identified model, 1 s windows", &sim_id, orange, false),
             ("measured", &measured, blue, false),
         ],
+        &[],
     )?;
     let force = |m: &ModelParams| {
         let map = PamMap::new(&m.pam);
@@ -69,6 +70,7 @@ fn draw_on<DB: DrawingBackend>(
             ("identified map", &f_id, orange, false),
             ("load cell", &r.force[..n], blue, false),
         ],
+        &[],
     )?;
     root.present().map_err(|e| e.to_string())
 }

@@ -2,6 +2,7 @@
 
 pub mod bag_series;
 pub mod csv;
+pub mod execution_score;
 pub mod identify_bag;
 pub mod identify_plot;
 pub mod plot;

@@ -3,6 +3,7 @@
 //! measured pressure), to PNG or SVG by the file's extension.
 
 use super::ReportError;
+use pe_hybrid::phases::{Phase, PhaseSpan};
 use pe_hybrid::plan::Plan;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -27,6 +28,32 @@ pub struct Series {
     /// Commanded and measured pressure [MPa] (empty: no pressure panel).
     pub pressure_command: Vec<f64>,
     pub pressure_measured: Vec<f64>,
+    /// The lead-ins and controlled ends, shaded: `(from, to, phase)` [s].
+    pub phases: Vec<(f64, f64, Phase)>,
+}
+
+/// Phase spans as the panels shade them.
+pub(crate) type Spans<'a> = &'a [(f64, f64, Phase)];
+
+/// The shade of a phase (the task itself is not shaded).
+fn shade(phase: Phase) -> RGBColor {
+    match phase {
+        Phase::LeadIn => RGBColor(200, 225, 245),
+        _ => RGBColor(250, 225, 195),
+    }
+}
+
+/// The shaded spans of a plan of N steps starting at `start` [s].
+pub fn phase_spans(start: f64, dt: f64, n: usize, span: &PhaseSpan) -> Vec<(f64, f64, Phase)> {
+    let at = |k: usize| start + k as f64 * dt;
+    let mut v = vec![];
+    if span.tracking_start > 0 {
+        v.push((at(0), at(span.tracking_start), Phase::LeadIn));
+    }
+    if span.tracking_end < n {
+        v.push((at(span.tracking_end), at(n), Phase::End));
+    }
+    v
 }
 
 impl Series {
@@ -56,6 +83,7 @@ impl Series {
             motor_torque: plan.solution.controls.iter().map(|u| u[1]).collect(),
             pressure_command: vec![],
             pressure_measured: vec![],
+            phases: phase_spans(0.0, plan.dt, n, &plan.span),
         }
     }
 }
@@ -99,6 +127,7 @@ pub(crate) fn panel<DB: DrawingBackend>(
     t: &[f64],
     y_label: &str,
     lines: &[Line],
+    spans: Spans,
 ) -> Result<(), String> {
     let t_max = t.last().copied().unwrap_or(1.0).max(1e-9);
     let (lo, hi) = range(&lines.iter().map(|l| l.1).collect::<Vec<_>>());
@@ -117,6 +146,24 @@ pub(crate) fn panel<DB: DrawingBackend>(
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
         .map_err(|e| e.to_string())?;
+    // Lead-ins and ends behind the lines, named once in the legend.
+    let mut named = [false; 2];
+    for &(a, b, phase) in spans {
+        let drawn = chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(a, lo), (b, hi)],
+                shade(phase).filled(),
+            )))
+            .map_err(|e| e.to_string())?;
+        let i = usize::from(phase != Phase::LeadIn);
+        if !named[i] {
+            named[i] = true;
+            let c = shade(phase);
+            drawn
+                .label(if i == 0 { "lead-in" } else { "controlled end" })
+                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 20, y + 5)], c.filled()));
+        }
+    }
     for &(name, ys, color, dashed) in lines {
         if ys.is_empty() {
             continue;
@@ -170,6 +217,7 @@ fn draw_on<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, s: &Series) -> Resu
             ("angle", &theta, blue, false),
             ("reference", &theta_ref, BLACK, true),
         ],
+        &s.phases,
     )?;
     panel(
         &panels[1],
@@ -184,12 +232,14 @@ fn draw_on<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, s: &Series) -> Resu
                 true,
             ),
         ],
+        &s.phases,
     )?;
     panel(
         &panels[2],
         &s.t,
         "motor torque [N m]",
         &[("motor", &s.motor_torque, green, false)],
+        &s.phases,
     )?;
     if with_pressure {
         panel(
@@ -200,6 +250,7 @@ fn draw_on<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, s: &Series) -> Resu
                 ("commanded", &s.pressure_command, red, true),
                 ("measured", &s.pressure_measured, blue, false),
             ],
+            &s.phases,
         )?;
     }
     root.present().map_err(|e| e.to_string())

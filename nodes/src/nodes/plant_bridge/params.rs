@@ -169,6 +169,21 @@ impl NodeParams for PlantBridgeParams {
                 self.sim.substeps
             ));
         }
+        let pulse = &self.sim.pulse;
+        for (key, v) in [
+            ("sim.pulse.start", pulse.start),
+            ("sim.pulse.duration", pulse.duration),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("parameter `{key}` = {v} must be finite and >= 0"));
+            }
+        }
+        if !(pulse.torque.is_finite() && pulse.torque.abs() <= 1000.0) {
+            return Err(format!(
+                "parameter `sim.pulse.torque` = {} must be in [-1000, 1000] N m",
+                pulse.torque
+            ));
+        }
         if !(self.sim.motor_limit.is_finite() && self.sim.motor_limit >= 0.0) {
             return Err(format!(
                 "parameter `sim.motor_limit` = {} must be finite and >= 0",
