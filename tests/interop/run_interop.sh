@@ -11,8 +11,10 @@
 #                     to the hash rosbags computes for its type (ros2-client patch 0004)
 #   params_cyclone    the bridge's parameters listed, got, described and set under the
 #                     rmw_cyclonedds mapping, no request resent (ros2-client patch 0003)
-#   first_reply_late_reader  10 new clients whose reply reader appears 10 ms after their
-#                     request: each is answered (the server waits for it: ros2-client 0001)
+#   first_reply_late_reader  40 new clients whose reply reader appears 10 ms after their
+#                     request: each is answered (the server waits until that reader is
+#                     matched, ros2-client 0001, and has sent an ACKNACK, ros2-client 0006
+#                     with rustdds 0008; without 0006, 7 of 180 were lost)
 #   request_seq       a pe_hybrid client's Cyclone request header carries its sequence number
 #                     as rmw_cyclonedds reads it: 1, 2, 3 (ros2-client patch 0002)
 #
@@ -133,9 +135,9 @@ s = (r.get("set") or [{}])[0]
 need(s.get("successful") is True and s.get("read_back") == 0.5, "set lockstep_timeout: %s" % s)')" "$(printf '%s' "$out" | cut -c1-300)"
 
 # (f) a new client's reply reader discovered after its request reached the server
-out=$(xpeer late-reply-reader --node /pe_arm/plant_bridge --service get_state --count 10 --delay-ms 10)
+out=$(xpeer late-reply-reader --node /pe_arm/plant_bridge --service get_state --count 40 --delay-ms 10)
 report first_reply_late_reader "$(verdict "$out" '
-need(r.get("answered") == 10, "%s of 10 answered (unanswered: %s)" % (r.get("answered"), r.get("unanswered")))')" "$out"
+need(r.get("answered") == 40, "%s of 40 answered (unanswered: %s)" % (r.get("answered"), r.get("unanswered")))')" "$out"
 
 # (g) the request sequence number, as a Cyclone DDS server reads it
 xpeer seq-server --node /xfix --count 3 --timeout 25 > "$LOGS/seq.json" & seq_pid=$!
