@@ -10,11 +10,8 @@
 #   launch_scripts/mismatched_table.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
-if [ -z "${PE_HYBRID_NETNS:-}" ] && unshare --net --map-root-user true 2>/dev/null; then
-  userns=(--map-root-user); [ "$(id -u)" -eq 0 ] && userns=()
-  exec env PE_HYBRID_NETNS=1 unshare --net "${userns[@]}" -- bash -c 'ip link set lo up && exec "$0" "$@"' "$0" "$@"
-fi
-export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_LOCALHOST_ONLY=1
+# shellcheck source=launch_scripts/loopback_only.sh
+. launch_scripts/loopback_only.sh "$@"
 launch_scripts/setup_debian.sh
 cargo build --release -q -p pe_hybrid_nodes
 B=target/release

@@ -83,18 +83,7 @@ impl TrackingCost {
                 )
             })
             .collect();
-        Self {
-            dt,
-            run_p: weights.w_p,
-            run_v: weights.w_v,
-            term_p: 0.0,
-            term_v: 0.0,
-            w_pn: weights.w_pn,
-            w_m: weights.w_m,
-            w_u: weights.w_u,
-            w_d: weights.w_d,
-            reference,
-        }
+        Self::tracking(weights, dt, reference)
     }
 
     /// Eq. (21)'s running tracking of any sampled reference (`n + 1` samples, k = 0..=N):

@@ -70,6 +70,8 @@ pub struct ExecutionScore {
 #[derive(Debug, Clone)]
 pub struct Scorer {
     times: PhaseTimes,
+    /// The steps `[tracking_start, tracking_end)` and N, from `times`.
+    steps: (usize, usize, usize),
     reference: Vec<f64>,
     sum2: f64,
     pam_sum: f64,
@@ -81,8 +83,10 @@ pub struct Scorer {
 
 impl Scorer {
     pub fn new(times: PhaseTimes, reference: Vec<f64>) -> Self {
+        let k = |t: f64| ((t - times.start) / times.dt).round() as usize;
         Self {
             times,
+            steps: (k(times.tracking_start), k(times.tracking_end), k(times.end)),
             reference,
             sum2: 0.0,
             pam_sum: 0.0,
@@ -102,20 +106,10 @@ impl Scorer {
         (k >= 0.0).then_some(k as usize)
     }
 
-    /// The steps `[tracking_start, tracking_end)` and N.
-    fn bounds(&self) -> (usize, usize, usize) {
-        let k = |t: f64| ((t - self.times.start) / self.times.dt).round() as usize;
-        (
-            k(self.times.tracking_start),
-            k(self.times.tracking_end),
-            k(self.times.end),
-        )
-    }
-
     /// A joint state at plant time `t`.
     pub fn joint_state(&mut self, t: f64, theta: f64, theta_dot: f64) {
         let Some(k) = self.step(t) else { return };
-        let (ts, te, n) = self.bounds();
+        let (ts, te, n) = self.steps;
         let s = &mut self.score;
         if k >= te && theta_dot.abs() >= REST_SPEED {
             self.last_moving = Some(k);
@@ -149,7 +143,7 @@ impl Scorer {
     /// A motor command at plant time `t`.
     pub fn motor(&mut self, t: f64, torque: f64) {
         let Some(k) = self.step(t) else { return };
-        let (ts, te, n) = self.bounds();
+        let (ts, te, n) = self.steps;
         let s = &mut self.score;
         if k < ts {
             s.lead_in_max_motor = s.lead_in_max_motor.max(torque.abs());
@@ -163,7 +157,7 @@ impl Scorer {
 
     /// The load cell's PAM torque at plant time `t`.
     pub fn pam(&mut self, t: f64, torque: f64) {
-        let (ts, te, _) = self.bounds();
+        let (ts, te, _) = self.steps;
         if self.step(t).is_some_and(|k| (ts..te).contains(&k)) && torque.is_finite() {
             self.pam_sum += torque.max(0.0);
         }
@@ -183,7 +177,7 @@ impl Scorer {
         } else {
             0.0
         };
-        let (_, te, _) = self.bounds();
+        let (_, te, _) = self.steps;
         s.rest_after = self
             .last_moving
             .map_or(0.0, |k| (k + 1).saturating_sub(te) as f64 * self.times.dt);
