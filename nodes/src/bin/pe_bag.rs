@@ -4,11 +4,12 @@
 //!   pe_bag info BAG [--json]
 //!   pe_bag play BAG [--rate R | --fast] [--remap FROM:=TO]... [--topics T...] [--ros-args ...]
 //!   pe_bag plot BAG [-o PREFIX]        writes PREFIX.png and PREFIX.svg (default: BAG_plot)
+//!   pe_bag typehash [TYPE...]          the RIHS01 hashes bags record (default: every type known)
 //!
 //! Exit codes: 0 done, 2 bad arguments or an unreadable bag, 1 a failure while playing.
 
 use clap::{Parser, Subcommand};
-use pe_hybrid_nodes::bag::BagReader;
+use pe_hybrid_nodes::bag::{msgdefs, typehash, BagReader};
 use pe_hybrid_nodes::nodes::player::{self, PlayOptions};
 use pe_hybrid_nodes::nodes::{run_main, NodeError};
 use pe_hybrid_nodes::report::{bag_series, plot};
@@ -65,6 +66,21 @@ enum Command {
         #[arg(short, long)]
         output: Option<PathBuf>,
     },
+    /// The RIHS01 type hash (REP 2011) this suite records for each message type, one
+    /// `TYPE HASH` line each: the given types (`pkg/msg/Name`), or every type it knows.
+    Typehash { types: Vec<String> },
+}
+
+fn typehash(types: &[String]) -> Result<(), NodeError> {
+    let all: Vec<String> = if types.is_empty() {
+        msgdefs::ALL.iter().map(|d| d.name.to_string()).collect()
+    } else {
+        types.to_vec()
+    };
+    for t in &all {
+        println!("{t} {}", typehash::rihs01(t).map_err(NodeError::Config)?);
+    }
+    Ok(())
 }
 
 fn info(bag: &Path, json: bool) -> Result<(), NodeError> {
@@ -137,6 +153,7 @@ fn main() -> std::process::ExitCode {
         match cli.command {
             Command::Info { bag, json } => info(&bag, json),
             Command::Plot { bag, output } => plot_bag(&bag, output),
+            Command::Typehash { types } => typehash(&types),
             Command::Play {
                 bag,
                 rate,

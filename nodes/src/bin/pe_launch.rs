@@ -1,27 +1,57 @@
-//! `pe_launch`: brings the suite up without ROS 2.
+//! `pe_launch`: brings the suite up without ROS 2's launch.
 //!
 //! ```text
-//! pe_launch launch_scripts/pe_arm.launch.yaml [name:=value ...]
+//! pe_launch [--print] LAUNCH_FILE [name:=value ...]
+//! pe_launch [--print] PACKAGE FILE_NAME [name:=value ...]   (as `ros2 launch`, through AMENT_PREFIX_PATH)
 //! ```
 //! Starts every node of the launch file as its own process (executables beside this one),
 //! passes their parameters, forwards their output prefixed by node name, and stops them all
-//! cleanly on Ctrl-C or SIGTERM.
+//! cleanly on Ctrl-C or SIGTERM. `--print` prints each node's command line and exits.
 
-use pe_hybrid_nodes::launch::{supervisor, LaunchFile};
+use pe_hybrid_nodes::launch::{ament, supervisor, LaunchFile};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.is_empty() || args[0] == "--help" || args[0] == "-h" {
-        eprintln!("usage: pe_launch LAUNCH_FILE [name:=value ...]");
-        return ExitCode::from(if args.is_empty() { 2 } else { 0 });
+const USAGE: &str = "usage: pe_launch [--print] LAUNCH_FILE [name:=value ...]\n       pe_launch [--print] PACKAGE FILE_NAME [name:=value ...]";
+
+/// The launch file the arguments name, and the index of the first launch argument.
+fn launch_path(args: &[String]) -> Result<(PathBuf, usize), String> {
+    let first = PathBuf::from(&args[0]);
+    let by_package =
+        !first.exists() && !args[0].contains('/') && args.get(1).is_some_and(|a| !a.contains(":="));
+    if !by_package {
+        return Ok((first, 1));
     }
-    let path = PathBuf::from(&args[0]);
+    let ament_path = std::env::var("AMENT_PREFIX_PATH").unwrap_or_default();
+    let share = ament::package_share(&args[0], &ament_path)?;
+    Ok((ament::find_in_share(&share, &args[1])?, 2))
+}
+
+fn main() -> ExitCode {
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    if args.first().is_some_and(|a| a == "--help" || a == "-h") {
+        eprintln!("{USAGE}");
+        return ExitCode::SUCCESS;
+    }
+    let print = args.first().is_some_and(|a| a == "--print");
+    if print {
+        args.remove(0);
+    }
+    if args.is_empty() {
+        eprintln!("{USAGE}");
+        return ExitCode::from(2);
+    }
+    let (path, first_arg) = match launch_path(&args) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let mut overrides = BTreeMap::new();
-    for a in &args[1..] {
+    for a in &args[first_arg..] {
         match a.split_once(":=") {
             Some((k, v)) => {
                 overrides.insert(k.to_string(), v.to_string());
@@ -43,6 +73,15 @@ fn main() -> ExitCode {
         .ok()
         .and_then(|p| p.parent().map(PathBuf::from))
         .unwrap_or_else(|| PathBuf::from("."));
+    if print {
+        println!("# {}", path.display());
+        for n in &lf.nodes {
+            let mut line = vec![bin_dir.join(&n.exec).display().to_string()];
+            line.extend(n.argv.iter().cloned());
+            println!("{}", line.join(" "));
+        }
+        return ExitCode::SUCCESS;
+    }
     pe_hybrid_nodes::nodes::run_main(|| async move {
         let failures = supervisor::supervise(
             &bin_dir,

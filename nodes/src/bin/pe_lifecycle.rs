@@ -218,7 +218,7 @@ fn main() -> std::process::ExitCode {
         Ok(c) => c,
         Err(e) => {
             let _ = e.print();
-            return std::process::ExitCode::from(2);
+            return std::process::ExitCode::from(e.exit_code() as u8);
         }
     };
     let ros = match ros {

@@ -20,6 +20,10 @@ fn main() -> std::process::ExitCode {
     let (own, ros) = RosArgs::split(std::env::args().skip(1).collect());
     let seconds = match own.as_slice() {
         [] => f64::INFINITY,
+        [h] if h == "--help" || h == "-h" => {
+            println!("usage: pe_watch [--seconds S] [--ros-args ...]\n\nPrints every change of a node's status on /diagnostics as one JSON line, for S seconds or until Ctrl-C.");
+            return std::process::ExitCode::SUCCESS;
+        }
         [flag, v] if flag == "--seconds" => match v.parse::<f64>() {
             Ok(s) if s > 0.0 => s,
             _ => {

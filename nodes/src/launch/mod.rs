@@ -3,6 +3,7 @@
 //! prefixes and forwards their output, restarts the ones marked `respawn`, and on Ctrl-C
 //! (or SIGTERM) stops them all: SIGINT, then SIGKILL after a grace period.
 
+pub mod ament;
 pub mod file;
 pub mod supervisor;
 

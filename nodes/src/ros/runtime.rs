@@ -78,6 +78,19 @@ pub struct RosNode<P: NodeParams> {
     _context: Context,
 }
 
+/// What `NODE --help` prints.
+fn usage(node: &str, namespace: &str) -> String {
+    format!(
+        "usage: {node} [--ros-args [-r __node:=NAME] [-r __ns:=NAMESPACE] [-r FROM:=TO] \
+         [-p NAME:=VALUE] [--params-file FILE] [--log-level LEVEL]]\n\n\
+         The pe_hybrid {node} node (default name {namespace}/{node}). Its parameters, with their \
+         defaults and units, are in params/pe_arm.yaml (installed: \
+         share/pe_hybrid/params/pe_arm.yaml); `ros2 param list {namespace}/{node}` lists them \
+         while it runs. Environment: ROS_DOMAIN_ID, ROS_AUTOMATIC_DISCOVERY_RANGE, \
+         ROS_LOCALHOST_ONLY, RMW_IMPLEMENTATION."
+    )
+}
+
 fn level_of(s: Option<&str>) -> LogLevel {
     match s {
         Some("debug") => LogLevel::Debug,
@@ -90,9 +103,18 @@ fn level_of(s: Option<&str>) -> LogLevel {
 
 impl<P: NodeParams> RosNode<P> {
     /// Starts the node from the process's argv and environment. Errors are one line naming
-    /// the bad argument, variable, file or parameter.
+    /// the bad argument, variable, file or parameter. `--help` (or `-h`) before any ROS
+    /// argument prints the usage and ends the process with status 0.
     pub fn start(default_node: &str, default_namespace: &str) -> Result<Self, String> {
         let args = RosArgs::parse(std::env::args().skip(1)).map_err(|e| e.to_string())?;
+        if args
+            .other
+            .first()
+            .is_some_and(|a| a == "--help" || a == "-h")
+        {
+            println!("{}", usage(default_node, default_namespace));
+            std::process::exit(0);
+        }
         if let Some(extra) = args.other.first() {
             return Err(format!(
                 "unexpected argument `{extra}` (ROS arguments go after --ros-args)"
