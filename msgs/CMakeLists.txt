@@ -4,6 +4,7 @@ project(pe_hybrid_msgs)
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
+find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/HybridTrajectory.msg"
@@ -11,7 +12,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PamState.msg"
   "msg/PressureCommand.msg"
   "srv/PlanTrajectory.srv"
-  DEPENDENCIES std_msgs
+  "action/ExecuteTask.action"
+  DEPENDENCIES std_msgs action_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -24,6 +24,7 @@ pub mod plan;
 pub mod plant;
 pub mod preset;
 pub mod safety;
+pub mod stopping;
 pub mod suite;
 pub mod task;
 

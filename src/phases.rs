@@ -53,6 +53,9 @@ pub struct PhaseSettings {
     pub rest_speed: f64,
     /// At rest on the hanging arm before the plan ends (end mode `rest`) [s]. Default 1.
     pub settle_time: f64,
+    /// An execution cut short that must brake (docs/model.md §13) decelerates at most this
+    /// much [rad/s^2]. Default 8.
+    pub stop_decel: f64,
 }
 
 impl Default for PhaseSettings {
@@ -65,6 +68,7 @@ impl Default for PhaseSettings {
             hold_time: 1.0,
             rest_speed: 0.3,
             settle_time: 1.0,
+            stop_decel: 8.0,
         }
     }
 }
@@ -94,7 +98,8 @@ impl PhaseSettings {
         range("fade_time", self.fade_time, 0.0, 30.0, true)?;
         range("hold_time", self.hold_time, 0.0, 60.0, false)?;
         range("rest_speed", self.rest_speed, 0.0, 10.0, true)?;
-        range("settle_time", self.settle_time, 0.0, 60.0, false)
+        range("settle_time", self.settle_time, 0.0, 60.0, false)?;
+        range("stop_decel", self.stop_decel, 0.0, 1e3, true)
     }
 }
 
@@ -171,12 +176,37 @@ pub fn quintic(p0: f64, v0: f64, p1: f64, v1: f64, duration: f64, t: f64) -> (f6
 }
 
 /// The smooth step `6 x^5 - 15 x^4 + 10 x^3` on [0, 1] and its derivative.
-fn smooth_step(x: f64) -> (f64, f64) {
+pub(crate) fn smooth_step(x: f64) -> (f64, f64) {
     let x = x.clamp(0.0, 1.0);
     (
         x * x * x * (10.0 + x * (-15.0 + 6.0 * x)),
         30.0 * x * x * (1.0 - x) * (1.0 - x),
     )
+}
+
+/// Appends the move from rest at `from` down to the hanging arm (a quintic at
+/// `settings.rest_speed`, at least 1 s), the settle there, and the last sample (0, 0).
+pub(crate) fn lower_and_settle(
+    settings: &PhaseSettings,
+    from: f64,
+    dt: f64,
+    r: &mut Vec<(f64, f64)>,
+) {
+    let steps = |t: f64| (t / dt).round() as usize;
+    let down = if from.abs() < 0.01 {
+        0.0
+    } else {
+        (from.abs() / settings.rest_speed).max(1.0)
+    };
+    let n_down = steps(down);
+    let down = n_down as f64 * dt;
+    for k in 0..n_down {
+        r.push(quintic(from, 0.0, 0.0, 0.0, down, k as f64 * dt));
+    }
+    for _ in 0..steps(settings.settle_time) {
+        r.push((0.0, 0.0));
+    }
+    r.push((0.0, 0.0));
 }
 
 /// A swing `offset + amplitude sin(2 pi f t)` with its lead-in and end.
@@ -198,7 +228,7 @@ pub struct PhasedReference {
 }
 
 /// Whole periods of `frequency` lasting at least `min` [s] (0 when `min` is 0).
-fn whole_periods(min: f64, frequency: f64) -> f64 {
+pub(crate) fn whole_periods(min: f64, frequency: f64) -> f64 {
     if min <= 0.0 || frequency <= 0.0 {
         return min.max(0.0);
     }
@@ -213,6 +243,41 @@ impl SwingPhases {
             self.offset + self.amplitude * (w * t).sin(),
             self.amplitude * w * (w * t).cos(),
         )
+    }
+
+    /// Appends the controlled end to `r`, the sinusoid continued from task time `t_end`:
+    /// faded out over whole periods, held at the offset, then (end mode `rest`) lowered to the
+    /// hanging arm and settled; and the last sample. Returns whether the end holds.
+    pub(crate) fn end_from(
+        &self,
+        settings: &PhaseSettings,
+        t_end: f64,
+        dt: f64,
+        r: &mut Vec<(f64, f64)>,
+    ) -> bool {
+        let steps = |t: f64| (t / dt).round() as usize;
+        let w = 2.0 * PI * self.frequency;
+        let n_fade = steps(whole_periods(settings.fade_time, self.frequency));
+        let fade = n_fade as f64 * dt;
+        for k in 0..n_fade {
+            let tau = k as f64 * dt;
+            let (e, de) = smooth_step(tau / fade);
+            let ph = w * (t_end + tau);
+            r.push((
+                self.offset + self.amplitude * (1.0 - e) * ph.sin(),
+                self.amplitude * (-de / fade * ph.sin() + (1.0 - e) * w * ph.cos()),
+            ));
+        }
+        for _ in 0..steps(settings.hold_time) {
+            r.push((self.offset, 0.0));
+        }
+        let hold_at_end = settings.end_mode == EndMode::Hold;
+        if hold_at_end {
+            r.push((self.offset, 0.0));
+        } else {
+            lower_and_settle(settings, self.offset, dt, r);
+        }
+        hold_at_end
     }
 
     /// The reference sampled at `dt` from the measured `(angle, rate)`: lead-in, task, end.
@@ -261,41 +326,7 @@ impl SwingPhases {
             r.push(self.task(k as f64 * dt));
         }
         let tracking_end = r.len();
-        let t_end = n_task as f64 * dt;
-        for k in 0..n_fade {
-            let tau = k as f64 * dt;
-            let (e, de) = smooth_step(tau / fade);
-            let ph = w * (t_end + tau);
-            r.push((
-                self.offset + self.amplitude * (1.0 - e) * ph.sin(),
-                self.amplitude * (-de / fade * ph.sin() + (1.0 - e) * w * ph.cos()),
-            ));
-        }
-        for _ in 0..steps(settings.hold_time) {
-            r.push((self.offset, 0.0));
-        }
-        let hold_at_end = settings.end_mode == EndMode::Hold;
-        if !hold_at_end {
-            let down = if self.offset.abs() < 0.01 {
-                0.0
-            } else {
-                (self.offset.abs() / settings.rest_speed).max(1.0)
-            };
-            let n_down = steps(down);
-            let down = n_down as f64 * dt;
-            for k in 0..n_down {
-                r.push(quintic(self.offset, 0.0, 0.0, 0.0, down, k as f64 * dt));
-            }
-            for _ in 0..steps(settings.settle_time) {
-                r.push((0.0, 0.0));
-            }
-        }
-        let last = if hold_at_end {
-            (self.offset, 0.0)
-        } else {
-            (0.0, 0.0)
-        };
-        r.push(last);
+        let hold_at_end = self.end_from(settings, n_task as f64 * dt, dt, &mut r);
         PhasedReference {
             reference: r,
             span: PhaseSpan {

@@ -148,11 +148,12 @@ impl Plan {
         }
     }
 
-    /// The task's name: `swing` or `swing_up`.
+    /// The task's name: `swing`, `swing_up` or `stop`.
     pub fn task_name(&self) -> &'static str {
         match self.spec.kind {
             TaskKind::Swing { .. } => "swing",
             TaskKind::SwingUp { .. } => "swing_up",
+            TaskKind::Stop { .. } => "stop",
         }
     }
 }

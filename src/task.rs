@@ -5,6 +5,7 @@ use crate::cost::{TrackingCost, Weights};
 use crate::ilqg::{Bounds, Problem, StepDerivs};
 use crate::model::{Control, HybridDynamics, ModelParams, State};
 use crate::phases::{PhaseSettings, PhaseSpan, SwingPhases};
+use crate::stopping::{stop_reference, StopKind, SwingFade};
 use nalgebra::{Matrix2x3, Matrix3, Vector2, Vector3};
 
 /// Which of the paper's tasks.
@@ -21,6 +22,10 @@ pub enum TaskKind {
         target_angle: f64,
         target_velocity: f64,
     },
+    /// The controlled end of an execution cut short, from `initial_state`
+    /// (docs/model.md §13): a swing's fade-out from where it is, or (`None`) a brake to a
+    /// stop; then lowered to the hanging arm. Needs `phases`.
+    Stop { fade: Option<SwingFade> },
 }
 
 /// A fully specified task: what to do, for how long, with which weights and motor limit.
@@ -133,6 +138,18 @@ impl HybridProblem {
                 spec.initial_state.unwrap_or(State::zeros()),
                 PhaseSpan::task_only(n),
             ),
+            TaskKind::Stop { fade } => {
+                let x0 = spec.initial_state.unwrap_or(State::zeros());
+                let settings = spec.phases.unwrap_or_default();
+                let kind = fade.map_or(StopKind::ComeToRest, StopKind::SwingEnd);
+                let p = stop_reference(&kind, &settings, (x0[0], x0[1]), model.dt)
+                    .expect("a stop that is not Finish has a reference");
+                (
+                    TrackingCost::tracking(&spec.weights, model.dt, p.reference),
+                    x0,
+                    p.span,
+                )
+            }
         };
         let gentle_limit = spec.phases.map_or(spec.motor_limit, |p| {
             p.lead_in_motor_limit.min(spec.motor_limit)

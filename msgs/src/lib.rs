@@ -1,14 +1,23 @@
 //! Rust mirror of the `pe_hybrid_msgs` ROS 2 interface package (`msg/`, `srv/` beside this
 //! crate are the source of truth), and of the standard messages the suite uses
 //! (`std_msgs/Header`, `sensor_msgs/JointState`, `rosgraph_msgs/Clock`,
-//! `diagnostic_msgs/DiagnosticArray`, `std_srvs/Trigger`, and `lifecycle_msgs` in
-//! [`lifecycle`]). Every struct matches its .msg field for field, in
+//! `diagnostic_msgs/DiagnosticArray`, `std_srvs/Trigger`, `lifecycle_msgs` in
+//! [`lifecycle`], and `trajectory_msgs`, `control_msgs` and `tf2_msgs` in [`motion`]). Every struct matches its .msg field for field, in
 //! order, so serde's CDR encoding is the ROS 2 wire format.
 
+pub mod execute_task;
 pub mod lifecycle;
+pub mod motion;
 pub mod pe;
 pub mod standard;
 
+pub use execute_task::{
+    end_reason, execute_task_action_type, ExecuteTaskFeedback, ExecuteTaskGoal, ExecuteTaskResult,
+};
+pub use motion::{
+    JointTrajectory, JointTrajectoryControllerState, JointTrajectoryPoint, TFMessage,
+    TransformStamped,
+};
 pub use pe::{
     HybridTrajectory, MotorCommand, PamState, PlanTrajectoryRequest, PlanTrajectoryResponse,
     PressureCommand,

@@ -122,6 +122,28 @@ pub fn planned_trajectory(msg: &HybridTrajectory) -> Result<Option<PlannedTrajec
     }))
 }
 
+/// The plan as `trajectory_msgs/msg/JointTrajectory`: one point a step, joint `knee`,
+/// positions and velocities the planned state, effort the planned total torque (the PAM's
+/// torque state and the motor's), `time_from_start` k dt; stamped with the execution start
+/// (zero: not executed), as `msg` is.
+pub fn joint_trajectory_msg(msg: &HybridTrajectory) -> pe_hybrid_msgs::JointTrajectory {
+    use pe_hybrid_msgs::motion::{Duration, JointTrajectoryPoint};
+    let points = (0..msg.len())
+        .map(|k| JointTrajectoryPoint {
+            positions: vec![msg.theta[k]],
+            velocities: vec![msg.theta_dot[k]],
+            accelerations: vec![],
+            effort: vec![msg.tau_pam[k] + msg.tau_motor[k]],
+            time_from_start: Duration::from_secs(k as f64 * msg.dt),
+        })
+        .collect();
+    pe_hybrid_msgs::JointTrajectory {
+        header: msg.header.clone(),
+        joint_names: vec![crate::topics::JOINT.to_string()],
+        points,
+    }
+}
+
 /// Compares this node's suite block with the plant bridge's (JSON from `pe_arm/suite`): the
 /// differences as one line, `None` when they agree.
 pub fn suite_mismatch(

@@ -1,6 +1,9 @@
 //! The suite's topic and service names, relative to the node's namespace (`/pe_arm` by
 //! default), in one place so every node and tool agrees; all remappable with `-r`.
 
+/// The arm's one joint, as the URDF and the standard messages name it (the plant bridge's
+/// `joint_name` parameter, default this).
+pub const JOINT: &str = "knee";
 /// `sensor_msgs/JointState` from the plant bridge.
 pub const JOINT_STATES: &str = "joint_states";
 /// `pe_hybrid_msgs/PamState` from the plant bridge.
@@ -9,6 +12,20 @@ pub const PAM_STATE: &str = "pam/state";
 pub const PLANNER_TRAJECTORY: &str = "planner/trajectory";
 /// The planner's `PlanTrajectory` service (its `~/plan`).
 pub const PLANNER_SERVICE: &str = "planner/plan";
+/// The planner's `ExecuteTask` action (its `~/execute_task`).
+pub const PLANNER_ACTION: &str = "planner/execute_task";
+/// The planner's `std_srvs/Trigger` stop (its `~/stop`).
+pub const PLANNER_STOP: &str = "planner/stop";
+/// `trajectory_msgs/JointTrajectory` from the planner (its `~/joint_trajectory`, transient
+/// local): each plan in the standard layout.
+pub const PLANNER_JOINT_TRAJECTORY: &str = "planner/joint_trajectory";
+/// `control_msgs/JointTrajectoryControllerState` from the motor stabilizer (its
+/// `~/controller_state`), as joint_trajectory_controller publishes it.
+pub const CONTROLLER_STATE: &str = "motor_stabilizer/controller_state";
+/// `std_msgs/String` (transient local) from the plant bridge: the arm's URDF.
+pub const ROBOT_DESCRIPTION: &str = "/robot_description";
+/// `tf2_msgs/TFMessage` from the plant bridge: the knee's transform.
+pub const TF: &str = "/tf";
 /// `pe_hybrid_msgs/PressureCommand` from the PAM converter.
 pub const PRESSURE_COMMAND: &str = "pam/pressure_command";
 /// `pe_hybrid_msgs/MotorCommand` from the motor stabilizer.

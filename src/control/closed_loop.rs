@@ -2,7 +2,10 @@
 //! stabilizer following a plan, step for step as the nodes do in lockstep. For tests and for
 //! tuning the controllers.
 
-use super::{MotorController, MotorSettings, PamController, PamPiGains, PlannedTrajectory};
+use super::{
+    MotorController, MotorSettings, PamController, PamPiGains, PlanFollower, PlannedTrajectory,
+    Switch,
+};
 use crate::lqr::LqrError;
 use crate::model::{HybridDynamics, ModelParams, State};
 use crate::plant::{Command, Measurement, Plant, PlantError};
@@ -29,14 +32,44 @@ pub fn run<P: Plant>(
     motor: MotorSettings,
     steps: usize,
 ) -> Result<Vec<LoopSample>, ClosedLoopError> {
+    run_plans(
+        plant,
+        model,
+        &[(f64::NEG_INFINITY, plan.clone())],
+        pi,
+        motor,
+        steps,
+    )
+}
+
+/// Runs `plans`, each offered to the controllers at the plant time beside it (as it would
+/// arrive on the trajectory topic): a plan offered while another runs takes over at its own
+/// start ([`PlanFollower`]). The PI loop restarts when a plan takes over, as in the node.
+pub fn run_plans<P: Plant>(
+    plant: &mut P,
+    model: &ModelParams,
+    plans: &[(f64, PlannedTrajectory)],
+    pi: PamPiGains,
+    motor: MotorSettings,
+    steps: usize,
+) -> Result<Vec<LoopSample>, ClosedLoopError> {
     let dt = model.dt;
     let dynamics = HybridDynamics::new(model);
     let mut pam = PamController::new(model, pi);
     let mut mot = MotorController::new(model, motor)?;
+    let mut follower = PlanFollower::new();
+    let mut offered = 0;
     let mut out = Vec::with_capacity(steps);
     for _ in 0..steps {
         let m = plant.read()?;
-        let step = plan.step_at(m.time);
+        while offered < plans.len() && plans[offered].0 <= m.time {
+            follower.offer(plans[offered].1.clone());
+            offered += 1;
+        }
+        if let Switch::To(_) = follower.advance(m.time) {
+            pam.reset();
+        }
+        let step = follower.current().and_then(|p| p.step_at(m.time));
         let pressure = match &step {
             Some(s) => {
                 let demand = PlannedTrajectory::pam_demand(s, dynamics.beta());

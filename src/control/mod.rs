@@ -10,7 +10,9 @@ pub mod closed_loop;
 pub mod motor;
 pub mod pam;
 pub mod plan_following;
+mod plan_splice;
 
 pub use motor::{MotorController, MotorMode, MotorOutput, MotorSettings};
 pub use pam::{PamController, PamDemand, PamPiGains, PressureOutput};
 pub use plan_following::{PlanStep, PlannedTrajectory};
+pub use plan_splice::{PlanFollower, Switch};

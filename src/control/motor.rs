@@ -142,7 +142,9 @@ impl MotorController {
         match step {
             Some(s) => {
                 let ff = s.control[1];
-                if near {
+                // The LQR about the upright takes over in a task (the swing-up's end), not in
+                // a lead-in or a controlled end, which may be lowering the arm from there.
+                if near && s.phase == crate::phases::Phase::Tracking {
                     self.holding = true;
                     self.output_within(ff, lqr(), MotorMode::Lqr, s.motor_limit)
                 } else {

@@ -13,6 +13,8 @@
 #                       in the install
 #   graph ... params_*  rclpy (rmw_fastrtps_cpp) with the generated types against the suite
 #                       started from the install (rclpy_peer.py)
+#   reject_bad_goals ... stop_swing_up  rclpy's ActionClient on ~/execute_task and ~/stop:
+#                       rejections, feedback, cancel, stop (rclpy_action_peer.py)
 #
 #   tests/ros2/run_ros2.sh [CARGO_TARGET_DIR]
 # CARGO_TARGET_DIR (default: the checkout's target/) is where colcon's cargo build goes; one
@@ -149,6 +151,12 @@ rc=$?
 count "$out"
 if ! grep -q '^ok\|^FAIL' <<<"$out" || { [ $rc -ne 0 ] && ! grep -q '^FAIL' <<<"$out"; }; then
   report rclpy_peer "the peer ended with status $rc without its checks" "$(tail -5 <<<"$out")"
+fi
+out=$(timeout 300 python3 "$HERE/rclpy_action_peer.py" --timeout 20 2>&1)
+rc=$?
+count "$out"
+if ! grep -q '^ok\|^FAIL' <<<"$out" || { [ $rc -ne 0 ] && ! grep -q '^FAIL' <<<"$out"; }; then
+  report rclpy_action_peer "the action peer ended with status $rc without its checks" "$(tail -5 <<<"$out")"
 fi
 kill -0 $SUITE 2>/dev/null || report suite_alive "pe_launch ended during the checks" "$(tail -5 "$WORK/suite.log")"
 stop_suite; trap - EXIT

@@ -1,8 +1,10 @@
-//! `pe_request`: asks the planner for a trajectory through its service, waits for it on the
-//! trajectory topic, and (with `--execute`, the default) watches the arm follow it, then
-//! prints the closed-loop tracking result: over the task's steps (after the lead-in, before
-//! the controlled end), the motor peaks of the lead-in and the end, and how the arm came to
-//! rest (docs/model.md §12).
+//! `pe_request`: executes a task through the planner's `~/execute_task` action (or, with
+//! `--no-execute`, only plans it through `~/plan`), waits for the trajectory on the topic,
+//! watches the arm follow it, then prints the closed-loop tracking result: over the task's
+//! steps (after the lead-in, before the controlled end), the motor peaks of the lead-in and
+//! the end, how the arm came to rest (docs/model.md §12), and how the action ended.
+//! `--cancel-after S` cancels the goal S seconds (plant time) into the plan: the planner
+//! ends it through a controlled end (docs/model.md §13).
 //!
 //! ```text
 //! pe_request swing --freq 2 [--preset P] [--duration T] [--no-execute] [--json] [--ros-args ...]
@@ -58,6 +60,9 @@ struct Cli {
     /// Give up after this long [s] of wall time.
     #[arg(long, global = true, default_value_t = 120.0)]
     timeout: f64,
+    /// Cancel the goal this long [s, plant time] after the plan's start.
+    #[arg(long, global = true)]
+    cancel_after: Option<f64>,
 }
 
 #[derive(Subcommand)]
@@ -111,6 +116,38 @@ struct Outcome {
     hold_max_abs_error: f64,
     /// The last reference angle (the swing-up's target).
     target: f64,
+    /// How the action ended ("completed", "canceled", ...; empty without one).
+    end_reason: String,
+    /// The plan that brought the arm to rest after a cancel (0: none).
+    stop_plan_id: u64,
+    /// The action's own result message.
+    result_message: String,
+}
+
+/// Calls `~/plan`, resending on silence (a request sent the instant the service is
+/// discovered can be lost).
+async fn call_plan(
+    client: &ros2_client::Client<PlanTrajectoryRequest, PlanTrajectoryResponse>,
+    req: &PlanTrajectoryRequest,
+    deadline: tokio::time::Instant,
+) -> Result<PlanTrajectoryResponse, NodeError> {
+    loop {
+        let id = client
+            .async_send_request(req.clone())
+            .await
+            .map_err(|e| NodeError::Runtime(format!("send request: {e:?}")))?;
+        match tokio::time::timeout(Duration::from_secs(3), client.async_receive_response(id)).await
+        {
+            Ok(Ok(r)) => return Ok(r),
+            Ok(Err(e)) => return Err(NodeError::Runtime(format!("reply: {e:?}"))),
+            Err(_) if tokio::time::Instant::now() < deadline => continue,
+            Err(_) => {
+                return Err(NodeError::Runtime(
+                    "timed out waiting for the planner's reply".into(),
+                ))
+            }
+        }
+    }
 }
 
 async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
@@ -121,6 +158,12 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
         .client::<PlanTrajectoryRequest, PlanTrajectoryResponse>(
             topics::PLANNER_SERVICE,
             &plan_trajectory_service_type(),
+        )
+        .map_err(cfg)?;
+    let action = rn
+        .action_client::<ExecuteTaskGoal, ExecuteTaskResult, ExecuteTaskFeedback>(
+            topics::PLANNER_ACTION,
+            &execute_task_action_type(),
         )
         .map_err(cfg)?;
     let traj_sub = rn
@@ -138,6 +181,10 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
         .map_err(cfg)?;
     let pam_sub = rn
         .subscription::<PamState>(topics::PAM_STATE, qos::reliable(10_000))
+        .map_err(cfg)?;
+    // Where the planner says why it rejected a goal (ROS 2's goal response has no reason).
+    let diag_sub = rn
+        .subscription::<DiagnosticArray>("/diagnostics", qos::reliable(100))
         .map_err(cfg)?;
     rn.spin().map_err(cfg)?;
     let task = match &cli.task {
@@ -182,10 +229,20 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
     let mut mcmds = Box::pin(m_sub.async_stream());
     let mut pams = Box::pin(pam_sub.async_stream());
     let mut trajs = Box::pin(traj_sub.async_stream());
+    let mut diags = Box::pin(diag_sub.async_stream());
 
     tokio::time::timeout_at(deadline, client.wait_for_service(&rn.node))
         .await
         .map_err(|_| timeout("the planner service"))?;
+    if !cli.no_execute {
+        tokio::time::timeout_at(deadline, async {
+            action.goal_client().wait_for_service(&rn.node).await;
+            action.result_client().wait_for_service(&rn.node).await;
+            action.cancel_client().wait_for_service(&rn.node).await;
+        })
+        .await
+        .map_err(|_| timeout("the planner's ~/execute_task action"))?;
+    }
     if !cli.no_execute && !cli.no_settle {
         let mut still_since: Option<f64> = None;
         loop {
@@ -212,46 +269,107 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
             }
         }
     }
-    // A request sent the instant the service is discovered can be lost: resend on silence.
-    let reply = loop {
-        let id = client
-            .async_send_request(req.clone())
-            .await
-            .map_err(|e| NodeError::Runtime(format!("send request: {e:?}")))?;
-        match tokio::time::timeout(Duration::from_secs(3), client.async_receive_response(id)).await
-        {
-            Ok(Ok(r)) => break r,
-            Ok(Err(e)) => return Err(NodeError::Runtime(format!("reply: {e:?}"))),
-            Err(_) if tokio::time::Instant::now() < deadline => continue,
-            Err(_) => return Err(timeout("the planner's reply")),
-        }
-    };
     let mut out = Outcome {
-        success: reply.success,
-        message: reply.message.clone(),
-        plan_id: reply.plan_id,
-        cost: reply.cost,
-        iterations: reply.iterations,
-        solve_time: reply.solve_time,
-        n_steps: reply.n_steps,
         pressure_min: f64::INFINITY,
         pressure_max: f64::NEG_INFINITY,
         ..Default::default()
     };
-    if !reply.success {
-        return Ok(out);
-    }
-    // The reply can overtake the trajectory sample: wait on the topic.
-    let traj = loop {
-        match tokio::time::timeout_at(deadline, trajs.next()).await {
-            Ok(Some(Ok((t, _)))) if t.plan_id == reply.plan_id => break t,
-            Ok(Some(_)) => continue,
-            _ => return Err(timeout("the trajectory on the topic")),
-        }
+    let goal = ExecuteTaskGoal {
+        task: req.task.clone(),
+        preset: req.preset.clone(),
+        frequency: req.frequency,
+        amplitude: req.amplitude,
+        offset: req.offset,
+        duration: req.duration,
+        target_angle: req.target_angle,
     };
     if cli.no_execute {
+        let reply = call_plan(&client, &req, deadline).await?;
+        out.success = reply.success;
+        out.message = reply.message.clone();
+        out.plan_id = reply.plan_id;
+        out.cost = reply.cost;
+        out.iterations = reply.iterations;
+        out.solve_time = reply.solve_time;
+        out.n_steps = reply.n_steps;
+        if reply.success {
+            loop {
+                match tokio::time::timeout_at(deadline, trajs.next()).await {
+                    Ok(Some(Ok((t, _)))) if t.plan_id == reply.plan_id => break,
+                    Ok(Some(_)) => continue,
+                    _ => return Err(timeout("the trajectory on the topic")),
+                }
+            }
+        }
         return Ok(out);
     }
+    // The goal. A request sent the instant a server is discovered can be lost, so the first
+    // one waits a moment; a goal is not resent (a second one would be a second goal).
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let (goal_id, accepted) = match tokio::time::timeout(
+        Duration::from_secs(10).min(deadline - tokio::time::Instant::now()),
+        action.async_send_goal(goal),
+    )
+    .await
+    {
+        Ok(Ok((id, r))) => (id, r.accepted),
+        Ok(Err(e)) => return Err(NodeError::Runtime(format!("send goal: {e:?}"))),
+        Err(_) => return Err(timeout("the planner's answer to the goal")),
+    };
+    if !accepted {
+        // The planner's reason, from /diagnostics (it names the goal and the field).
+        let gid = format!("{goal_id:?}");
+        let reason =
+            tokio::time::timeout(Duration::from_secs(2), async {
+                while let Some(Ok((d, _))) = diags.next().await {
+                    if let Some(st) = d.status.iter().find(|st| {
+                        st.message.starts_with("rejected goal") && st.message.contains(&gid)
+                    }) {
+                        return Some(st.message.clone());
+                    }
+                }
+                None
+            })
+            .await
+            .ok()
+            .flatten();
+        out.message = reason.unwrap_or_else(|| {
+            "the planner rejected the goal (its reason is on /rosout and /diagnostics)".into()
+        });
+        out.end_reason = "rejected".into();
+        return Ok(out);
+    }
+    let mut result_fut = Box::pin(action.async_request_result(goal_id));
+    let mut feedback = Box::pin(action.feedback_stream(goal_id));
+    // The goal's plan: named by the feedback, then taken from the topic.
+    let mut plan_id = 0;
+    let mut seen: Vec<HybridTrajectory> = Vec::new();
+    let traj = loop {
+        if let Some(i) = seen
+            .iter()
+            .position(|t| plan_id != 0 && t.plan_id == plan_id)
+        {
+            break seen.swap_remove(i);
+        }
+        tokio::select! {
+            _ = tokio::time::sleep_until(deadline) => return Err(timeout("the goal's trajectory")),
+            r = &mut result_fut => {
+                let (_, result) = r.map_err(|e| NodeError::Runtime(format!("result: {e:?}")))?;
+                out.message = result.message.clone();
+                out.end_reason = result.end_reason.clone();
+                return Ok(out);
+            }
+            Some(Ok(f)) = feedback.next(), if plan_id == 0 => plan_id = f.plan_id,
+            Some(Ok((t, _))) = trajs.next() => {
+                seen.push(t);
+                if seen.len() > 4 {
+                    seen.remove(0);
+                }
+            }
+        }
+    };
+    out.plan_id = traj.plan_id;
+    out.n_steps = traj.len() as u32;
     out.executed = true;
     let times = PhaseTimes::of(&traj);
     let (start, end) = (times.start, times.end);
@@ -260,36 +378,69 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
     let target = traj.theta_ref.last().copied().unwrap_or(0.0);
     out.target = target;
     let mut scorer = Scorer::new(times, traj.theta_ref.clone());
+    let cancel_at = cli.cancel_after.map(|s| start + s);
+    let mut canceled = false;
+    // Watched until the result has come and then `hold` more (plant time), at least to the
+    // plan's end and `hold` after it.
+    let mut watch_until: Option<f64> = None;
+    let mut latest = start;
+    let mut result: Option<ExecuteTaskResult> = None;
     loop {
         tokio::select! {
             _ = tokio::time::sleep_until(deadline) => return Err(timeout("the execution to finish")),
+            r = &mut result_fut, if result.is_none() => {
+                let (_, r) = r.map_err(|e| NodeError::Runtime(format!("result: {e:?}")))?;
+                watch_until = Some(if r.end_reason == end_reason::COMPLETED { end + hold } else { latest + hold });
+                result = Some(r);
+            }
+            Some(_) = feedback.next() => {}
             Some(Ok((c, _))) = pcmds.next() => {
                 let t = to_seconds(&c.header.stamp);
-                if c.plan_id == reply.plan_id && t >= start && t < end {
+                if c.plan_id == out.plan_id && t >= start && t < end {
                     out.pressure_min = out.pressure_min.min(c.pressure);
                     out.pressure_max = out.pressure_max.max(c.pressure);
                     out.pressure_commands += 1;
                 }
             }
             Some(Ok((c, _))) = mcmds.next() => {
-                if c.plan_id == reply.plan_id {
+                if c.plan_id == out.plan_id {
                     scorer.motor(to_seconds(&c.header.stamp), c.torque);
                 }
             }
             Some(Ok((p, _))) = pams.next() => scorer.pam(to_seconds(&p.header.stamp), p.torque),
             Some(Ok((m, _))) = states.next() => {
                 let t = to_seconds(&m.header.stamp);
+                latest = latest.max(t);
                 let (Some(&theta), Some(&theta_dot)) = (m.position.first(), m.velocity.first()) else { continue };
-                scorer.joint_state(t, theta, theta_dot);
-                if t >= end && t < end + hold {
-                    out.hold_max_abs_error = out.hold_max_abs_error.max((theta - target).abs());
-                    out.hold_seconds = t - end;
-                } else if t >= end + hold {
+                if cancel_at.is_some_and(|c| t >= c) && !canceled {
+                    canceled = true;
+                    match action.async_cancel_goal(goal_id, ros2_client::builtin_interfaces::Time::ZERO).await {
+                        Ok(r) => eprintln!("pe_request: cancel at t = {t:.3} s: {:?}", r.return_code),
+                        Err(e) => eprintln!("pe_request: cancel at t = {t:.3} s failed: {e:?}"),
+                    }
+                }
+                if !canceled {
+                    scorer.joint_state(t, theta, theta_dot);
+                    if t >= end && t < end + hold {
+                        out.hold_max_abs_error = out.hold_max_abs_error.max((theta - target).abs());
+                        out.hold_seconds = t - end;
+                    }
+                }
+                if watch_until.is_some_and(|w| t >= w) {
                     break;
                 }
             }
         }
     }
+    let r = result.expect("the loop ends after the result");
+    out.success = r.success || (canceled && r.end_reason == end_reason::CANCELED);
+    out.message = r.message.clone();
+    out.end_reason = r.end_reason.clone();
+    out.stop_plan_id = r.stop_plan_id;
+    out.cost = r.cost;
+    out.iterations = r.iterations;
+    out.solve_time = r.solve_time;
+    out.result_message = r.message;
     out.score = scorer.score();
     Ok(out)
 }
@@ -333,9 +484,23 @@ fn main() -> std::process::ExitCode {
         if json {
             println!("{}", serde_json::to_string(&out).unwrap_or_default());
         } else if !out.success {
-            println!("planner refused: {}", out.message);
+            println!(
+                "not done ({}): {}",
+                if out.end_reason.is_empty() {
+                    "refused"
+                } else {
+                    &out.end_reason
+                },
+                out.message
+            );
         } else {
             println!("{}", out.message);
+            if out.end_reason == end_reason::CANCELED {
+                println!(
+                    "canceled as asked: plan {} brought the arm to rest",
+                    out.stop_plan_id
+                );
+            }
             let s = &out.score;
             if out.executed && !swing_up {
                 println!(
@@ -357,7 +522,12 @@ fn main() -> std::process::ExitCode {
             Ok(())
         } else {
             Err(NodeError::Runtime(format!(
-                "planner refused: {}",
+                "{}: {}",
+                if out.end_reason.is_empty() {
+                    "planner refused"
+                } else {
+                    &out.end_reason
+                },
                 out.message
             )))
         }

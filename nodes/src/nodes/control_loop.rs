@@ -1,5 +1,5 @@
 //! The loop both controllers share: follow the latest executable plan from
-//! `planner/trajectory`, answer every joint state with one command stamped like it, go safe
+//! `planner/trajectory` (a new one takes over at its own start, [`PlanFollower`]), answer every joint state with one command stamped like it, go safe
 //! (and say so on `/diagnostics`) when the joint states stop, and reject bad input.
 
 use super::{shutdown_signal, NodeError};
@@ -9,7 +9,7 @@ use crate::ros::time::to_seconds;
 use crate::ros::{qos, RosNode};
 use crate::topics;
 use futures::StreamExt;
-use pe_hybrid::control::PlannedTrajectory;
+use pe_hybrid::control::{PlanFollower, PlannedTrajectory, Switch};
 use pe_hybrid::suite::SuiteBlock;
 use pe_hybrid_msgs::*;
 use serde::Serialize;
@@ -126,7 +126,9 @@ pub async fn run<L: ControlLaw>(
     let mut watchdog = tokio::time::interval(Duration::from_secs_f64(params.period()));
     watchdog.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
 
-    let mut plan: Option<PlannedTrajectory> = None;
+    // The plan followed, and one that takes over at its start (a controlled end, a
+    // preempting goal): until then the running one goes on.
+    let mut follower = PlanFollower::new();
     let mut last_pam: Option<(i64, f64)> = None;
     let mut last_state: Option<(Instant, Header, f64)> = None;
     let mut stale = false;
@@ -180,10 +182,16 @@ pub async fn run<L: ControlLaw>(
                                 }
                             }
                             last_plan_id = p.plan_id;
-                            law.new_plan(&p);
                             // Without a joint state yet, the first one decides.
                             plan_unchecked = now.is_none();
-                            plan = Some(p);
+                            let start = p.start;
+                            let id = p.plan_id;
+                            if follower.current().is_none() {
+                                law.new_plan(&p);
+                            }
+                            if follower.offer(p) {
+                                log.info(&format!("plan {id} takes over from plan {} at t = {start:.3} s", follower.current().map_or(0, |c| c.plan_id)));
+                            }
                         }
                     }
                     Ok(None) => log.debug(&format!("plan {} is not to be executed", m.plan_id)),
@@ -220,14 +228,21 @@ pub async fn run<L: ControlLaw>(
                     log.info("joint states are back: resuming");
                     stale = false;
                 }
-                if std::mem::take(&mut plan_unchecked) && plan.as_ref().is_some_and(|p| t >= p.end()) {
-                    log.info(&format!("plan {} ended before this node saw the arm: not followed", plan.as_ref().map_or(0, |p| p.plan_id)));
-                    plan = None;
+                if std::mem::take(&mut plan_unchecked) && follower.current().is_some_and(|p| t >= p.end()) {
+                    log.info(&format!("plan {} ended before this node saw the arm: not followed", follower.current().map_or(0, |p| p.plan_id)));
+                    follower.clear();
                 }
-                // A plan that has ended is dropped.
-                if plan.as_ref().is_some_and(|p| p.finished(t)) {
-                    log.info(&format!("plan {} finished", plan.as_ref().map_or(0, |p| p.plan_id)));
-                    plan = None;
+                // A plan that has ended is dropped; a waiting one takes over at its start.
+                match follower.advance(t) {
+                    Switch::To(id) => {
+                        log.info(&format!("plan {id} took over at t = {t:.3} s"));
+                        if let Some(p) = follower.current() { law.new_plan(p); }
+                    }
+                    Switch::Finished(id) => {
+                        log.info(&format!("plan {id} finished"));
+                        if let Some(p) = follower.current() { law.new_plan(p); }
+                    }
+                    Switch::None => {}
                 }
                 if let Some(p) = watch.changed() {
                     match law.reconfigure(&p) {
@@ -247,7 +262,7 @@ pub async fn run<L: ControlLaw>(
                     last_state = Some((Instant::now(), m.header, t));
                     continue;
                 }
-                let (cmd, status) = law.command(m.header.clone(), &sample, plan.as_ref());
+                let (cmd, status) = law.command(m.header.clone(), &sample, follower.current());
                 let report = last_status
                     .is_none_or(|(s, at)| s != status || at.elapsed() >= Duration::from_secs(1));
                 if report {

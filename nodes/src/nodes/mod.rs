@@ -1,6 +1,7 @@
 //! The suite's nodes, each a thin adapter: parameters -> core -> messages.
 
 pub mod control_loop;
+pub mod execution;
 pub mod motor_stabilizer;
 pub mod pam_converter;
 pub mod planner;

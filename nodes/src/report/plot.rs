@@ -72,6 +72,9 @@ impl Series {
                 m.final_angle_error,
                 m.final_velocity_error
             ),
+            pe_hybrid::task::TaskKind::Stop { .. } => {
+                format!("controlled end, preset {preset}: brought to rest")
+            }
         };
         Self {
             title,

@@ -19,6 +19,9 @@ pub fn render(plan: &Plan, preset: &str, actuators: Actuators) -> Value {
             target_angle,
             target_velocity,
         } => json!({"target_angle": target_angle, "target_velocity": target_velocity}),
+        TaskKind::Stop { fade } => json!({"fade": fade.map(|f| json!({
+            "frequency": f.frequency, "amplitude": f.amplitude, "offset": f.offset,
+            "task_time": f.task_time}))}),
     };
     json!({
         "task": plan.task_name(),

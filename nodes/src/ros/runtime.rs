@@ -293,6 +293,57 @@ impl<P: NodeParams> RosNode<P> {
             .map_err(|e| format!("service {n}: {e:?}"))
     }
 
+    /// An action server on `name`, with ROS 2's QoS for actions: reliable services, reliable
+    /// feedback, and a transient-local status (rclpy's clients subscribe to it so).
+    pub fn action_server<G, R, F>(
+        &mut self,
+        name: &str,
+        action_type: &ros2_client::ActionTypeName,
+    ) -> Result<ros2_client::action::ActionServer<G, R, F>, String>
+    where
+        G: ros2_client::Message + Clone + 'static,
+        R: ros2_client::Message + Clone + 'static,
+        F: ros2_client::Message + 'static,
+    {
+        let n = self.name(name)?;
+        let mapping = self.env.service_mapping();
+        let q = ros2_client::action::ActionServerQosPolicies {
+            goal_service: qos::services(),
+            result_service: qos::services(),
+            cancel_service: qos::services(),
+            feedback_publisher: qos::reliable(10),
+            status_publisher: qos::latched(),
+        };
+        self.node
+            .create_action_server::<G, R, F>(mapping, &n, action_type, q)
+            .map_err(|e| format!("action {n}: {e:?}"))
+    }
+
+    /// An action client on `name` (the QoS of [`Self::action_server`]).
+    pub fn action_client<G, R, F>(
+        &mut self,
+        name: &str,
+        action_type: &ros2_client::ActionTypeName,
+    ) -> Result<ros2_client::action::ActionClient<G, R, F>, String>
+    where
+        G: ros2_client::Message + Clone + 'static,
+        R: ros2_client::Message + Clone + 'static,
+        F: ros2_client::Message + 'static,
+    {
+        let n = self.name(name)?;
+        let mapping = self.env.service_mapping();
+        let q = ros2_client::action::ActionClientQosPolicies {
+            goal_service: qos::services(),
+            result_service: qos::services(),
+            cancel_service: qos::services(),
+            feedback_subscription: qos::reliable(10),
+            status_subscription: qos::latched(),
+        };
+        self.node
+            .create_action_client::<G, R, F>(mapping, &n, action_type, q)
+            .map_err(|e| format!("action client {n}: {e:?}"))
+    }
+
     /// A service client on `name`.
     pub fn client<Req, Resp>(
         &mut self,

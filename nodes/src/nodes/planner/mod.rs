@@ -1,15 +1,16 @@
 //! The planner node: serves `~/plan` (pe_hybrid_msgs/srv/PlanTrajectory), solves with the
 //! core's iLQG from the arm's measured state, publishes the result on `~/trajectory`
-//! (reliable, transient local) before replying, and with `execute: true` stamps it to start
-//! `execute_lead` seconds after the latest joint state, on the plant's clock.
+//! (reliable, transient local; and as `trajectory_msgs/JointTrajectory` on
+//! `~/joint_trajectory`) before replying, and with `execute: true` stamps it to start
+//! `execute_lead` seconds after the latest joint state, on the plant's clock. It also serves
+//! the `~/execute_task` action (plan, execute, feedback, cancel, result) and `~/stop`
+//! ([`serve`]).
 
-use super::{shutdown_signal, NodeError};
+mod serve;
+pub use serve::run;
+
 use crate::convert::{excite_msg, trajectory_msg};
 use crate::ros::params::NodeParams;
-use crate::ros::time::{to_seconds, to_time};
-use crate::ros::{qos, RosNode};
-use crate::topics;
-use futures::{FutureExt, StreamExt};
 use pe_hybrid::identify::excite::{Excitation, ExciteSettings};
 use pe_hybrid::identify::excite_plan::excite_plan;
 use pe_hybrid::model::ModelParams;
@@ -38,6 +39,11 @@ pub struct PlannerParams {
     /// An executed swing's lead-in and controlled end, and the gentle motor limit of both
     /// (also the excite task's lead-in and end) (docs/model.md §12).
     pub phases: PhaseSettings,
+    /// A goal that comes while another executes: `reject` it, or `preempt` the running one
+    /// (which ends as "preempted", the new plan taking over from where the arm will be).
+    pub busy_goal: String,
+    /// Feedback of `~/execute_task` this often [Hz].
+    pub feedback_rate: f64,
     pub model: ModelParams,
 }
 
@@ -50,6 +56,8 @@ impl Default for PlannerParams {
             execute_lead: 0.2,
             state_timeout: 1.0,
             phases: PhaseSettings::default(),
+            busy_goal: "reject".into(),
+            feedback_rate: 10.0,
             model: ModelParams::default(),
         }
     }
@@ -86,6 +94,13 @@ impl NodeParams for PlannerParams {
         )?;
         range("execute_lead", self.execute_lead, 0.0, 10.0)?;
         range("state_timeout", self.state_timeout, 0.0, 60.0)?;
+        range("feedback_rate", self.feedback_rate, 0.1, 250.0)?;
+        if !matches!(self.busy_goal.as_str(), "reject" | "preempt") {
+            return Err(format!(
+                "parameter `busy_goal` = {:?} is unknown: use \"reject\" or \"preempt\"",
+                self.busy_goal
+            ));
+        }
         self.phases
             .validate()
             .map_err(|e| format!("parameter {}", e.replacen('`', "`phases.", 1)))?;
@@ -95,12 +110,12 @@ impl NodeParams for PlannerParams {
 
 /// The latest arm state the planner has seen.
 #[derive(Debug, Clone, Copy)]
-struct ArmState {
-    stamp: f64,
-    theta: f64,
-    theta_dot: f64,
-    pam_torque: f64,
-    received: Instant,
+pub(super) struct ArmState {
+    pub stamp: f64,
+    pub theta: f64,
+    pub theta_dot: f64,
+    pub pam_torque: f64,
+    pub received: Instant,
 }
 
 fn finite_non_negative(field: &str, v: f64) -> Result<Option<f64>, String> {
@@ -247,21 +262,21 @@ pub fn interpret(req: &PlanTrajectoryRequest, params: &PlannerParams) -> Result<
 }
 
 /// A solved request: the trajectory to publish and what the reply and the log say of it.
-struct Solved {
-    msg: HybridTrajectory,
-    what: String,
-    n_steps: usize,
-    cost: f64,
-    iterations: usize,
-    solve_ms: f64,
-    converged: bool,
-    stop: String,
+pub(super) struct Solved {
+    pub msg: HybridTrajectory,
+    pub what: String,
+    pub n_steps: usize,
+    pub cost: f64,
+    pub iterations: usize,
+    pub solve_ms: f64,
+    pub converged: bool,
+    pub stop: String,
 }
 
 /// Solves `request` from `x0` (the arm's state when it is to be executed) on `model`
 /// (blocking: run it off the executor). An executed swing gets the lead-in and end of
 /// `phases`. The message is stamped by the caller.
-fn solve(
+pub(super) fn solve(
     request: &Request,
     x0: Option<State>,
     model: &ModelParams,
@@ -326,193 +341,12 @@ fn solve(
     }
 }
 
-fn failure(message: String) -> PlanTrajectoryResponse {
+pub(super) fn failure(message: String) -> PlanTrajectoryResponse {
     PlanTrajectoryResponse {
         success: false,
         message,
         ..Default::default()
     }
-}
-
-pub async fn run() -> Result<(), NodeError> {
-    let mut rn =
-        RosNode::<PlannerParams>::start("planner", "/pe_arm").map_err(NodeError::Config)?;
-    let cfg = |e: String| NodeError::Config(e);
-    let server = rn
-        .server::<PlanTrajectoryRequest, PlanTrajectoryResponse>(
-            "~/plan",
-            &plan_trajectory_service_type(),
-        )
-        .map_err(cfg)?;
-    let traj_pub = rn
-        .publisher::<HybridTrajectory>("~/trajectory", qos::latched())
-        .map_err(cfg)?;
-    let js_sub = rn
-        .subscription::<JointState>(topics::JOINT_STATES, qos::reliable(10))
-        .map_err(cfg)?;
-    let pam_sub = rn
-        .subscription::<PamState>(topics::PAM_STATE, qos::reliable(10))
-        .map_err(cfg)?;
-    let suite_sub = rn
-        .subscription::<StringMsg>(topics::SUITE, qos::latched())
-        .map_err(cfg)?;
-    let mut diag = rn.diagnostics().map_err(cfg)?;
-    rn.spin().map_err(cfg)?;
-    let log = rn.logger.clone();
-    log.info(&format!(
-        "serving {} ({:?} service mapping)",
-        rn.names.resolve("~/plan").unwrap_or_default(),
-        rn.env.service_mapping()
-    ));
-
-    let mut next_id: u64 = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_millis() as u64)
-        .unwrap_or(1)
-        * 1000;
-    let mut arm: Option<ArmState> = None;
-    let mut last_pam = 0.0;
-    let mut js = Box::pin(js_sub.async_stream());
-    let mut pam = Box::pin(pam_sub.async_stream());
-    let mut requests = Box::pin(server.receive_request_stream());
-    let mut suites = Box::pin(suite_sub.async_stream());
-    // Differences from the plant bridge's model: while any, executions are refused; and
-    // until its block has come, too.
-    let mut mismatch: Option<String> = None;
-    let mut suite_seen = false;
-    let shutdown = shutdown_signal();
-    tokio::pin!(shutdown);
-    diag.report(DiagnosticStatus::OK, "ready", &[], 0.0);
-
-    loop {
-        tokio::select! {
-            _ = &mut shutdown => break,
-            Some(Ok((m, _))) = pam.next() => {
-                if m.torque.is_finite() { last_pam = m.torque; }
-            }
-            Some(Ok((m, _))) = suites.next() => {
-                let here = pe_hybrid::suite::SuiteBlock::new(&rn.params().model, None);
-                match crate::convert::suite_mismatch(&here, &m.data) {
-                    Ok(d) => {
-                        if let Some(d) = &d {
-                            let msg = format!("the planner's model differs from the plant bridge's: {d}; executions are refused until they agree");
-                            log.error(&msg);
-                            diag.report(DiagnosticStatus::ERROR, &msg, &[], arm.map_or(0.0, |a| a.stamp));
-                        }
-                        mismatch = d;
-                        suite_seen = true;
-                    }
-                    Err(e) => log.warn(&format!("unreadable suite block from the plant bridge: {e}")),
-                }
-            }
-            Some(Ok((m, _))) = js.next() => {
-                let ok = m.position.first().is_some_and(|v| v.is_finite())
-                    && m.velocity.first().is_some_and(|v| v.is_finite());
-                if ok {
-                    arm = Some(ArmState {
-                        stamp: to_seconds(&m.header.stamp),
-                        theta: m.position[0],
-                        theta_dot: m.velocity[0],
-                        pam_torque: last_pam,
-                        received: Instant::now(),
-                    });
-                }
-            }
-            Some(r) = requests.next() => {
-                let (id, req) = match r {
-                    Ok(x) => x,
-                    Err(e) => { log.warn(&format!("bad service request: {e:?}")); continue; }
-                };
-                let params = rn.params();
-                let reply = match interpret(&req, &params) {
-                    Err(message) => {
-                        log.warn(&format!("rejected request: {message}"));
-                        diag.report(DiagnosticStatus::WARN, &format!("rejected request: {message}"), &[], arm.map_or(0.0, |a| a.stamp));
-                        failure(message)
-                    }
-                    Ok(request) => {
-                        let fresh = arm.filter(|a| a.received.elapsed().as_secs_f64() <= params.state_timeout);
-                        if let (true, Some(d)) = (req.execute, &mismatch) {
-                            let message = format!("cannot execute: the planner's model differs from the plant bridge's ({d})");
-                            log.warn(&message);
-                            failure(message)
-                        } else if req.execute && fresh.is_none() {
-                            let message = format!(
-                                "cannot execute: no joint state from the arm on {} in the last {} s",
-                                rn.names.resolve(topics::JOINT_STATES).unwrap_or_default(), params.state_timeout);
-                            log.warn(&message);
-                            failure(message)
-                        } else if req.execute && !suite_seen {
-                            let message = format!(
-                                "cannot execute: the plant bridge has not announced its model on {} yet",
-                                rn.names.resolve(topics::SUITE).unwrap_or_default());
-                            log.warn(&message);
-                            failure(message)
-                        } else {
-                            // Plan from where the arm is when it will execute.
-                            let x0 = if req.execute {
-                                fresh.map(|a| State::new(a.theta, a.theta_dot, a.pam_torque.max(0.0)))
-                            } else {
-                                None
-                            };
-                            let (model, phases) = (params.model, params.phases);
-                            let solved = tokio::task::spawn_blocking(move || solve(&request, x0, &model, &phases)).await;
-                            match solved {
-                                Ok(Ok(p)) => {
-                                    next_id += 1;
-                                    // The plant kept running while we solved (much faster than
-                                    // real time in lockstep): start after its latest state.
-                                    while let Some(Some(Ok((m, _)))) = js.next().now_or_never() {
-                                        if let Some(a) = arm.as_mut() {
-                                            a.stamp = a.stamp.max(to_seconds(&m.header.stamp));
-                                        }
-                                    }
-                                    let latest = arm.map(|a| a.stamp);
-                                    let start = if req.execute { latest.map(|s| s + params.execute_lead) } else { None };
-                                    let mut msg = p.msg;
-                                    msg.plan_id = next_id;
-                                    msg.header = Header::at(to_time(start.unwrap_or(0.0)));
-                                    // The trajectory goes out first, on the topic; the reply stays small.
-                                    match traj_pub.async_publish(msg).await {
-                                        Err(e) => failure(format!("could not publish the trajectory: {e:?}")),
-                                        Ok(()) => {
-                                            let message = format!(
-                                                "{}: {} steps, cost {:.6e}, {} iterations, {:.1} ms, {}{}",
-                                                p.what, p.n_steps, p.cost, p.iterations, p.solve_ms, p.stop,
-                                                start.map_or(String::new(), |s| format!(", executing at t = {s:.3} s")));
-                                            log.info(&message);
-                                            diag.report(
-                                                if p.converged { DiagnosticStatus::OK } else { DiagnosticStatus::WARN },
-                                                if p.converged { "last plan converged" } else { "last plan did not converge" },
-                                                &[("plan_id", next_id.to_string()), ("cost", format!("{:.6e}", p.cost)),
-                                                  ("iterations", p.iterations.to_string()), ("stop", p.stop.clone())],
-                                                fresh.map_or(0.0, |a| a.stamp));
-                                            PlanTrajectoryResponse {
-                                                success: true,
-                                                message,
-                                                plan_id: next_id,
-                                                cost: p.cost,
-                                                iterations: p.iterations as u32,
-                                                solve_time: p.solve_ms * 1e-3,
-                                                n_steps: p.n_steps as u32,
-                                            }
-                                        }
-                                    }
-                                }
-                                Ok(Err(e)) => failure(e),
-                                Err(e) => failure(format!("solver task failed: {e}")),
-                            }
-                        }
-                    }
-                };
-                if let Err(e) = server.async_send_response(id, reply).await {
-                    log.warn(&format!("could not send the reply: {e:?}"));
-                }
-            }
-        }
-    }
-    log.info("shutting down");
-    Ok(())
 }
 
 #[cfg(test)]

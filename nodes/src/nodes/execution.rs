@@ -1,0 +1,312 @@
+//! One execution as the planner's `~/execute_task` action follows it: the plan and its
+//! scorer, the controlled end that replaced it after a cancel, stop or preemption, and the
+//! feedback and result built from them (docs/model.md §13).
+
+use crate::report::execution_score::{ExecutionScore, PhaseTimes, Scorer};
+use pe_hybrid::control::PlannedTrajectory;
+use pe_hybrid::phases::Phase;
+use pe_hybrid_msgs::{end_reason, ExecuteTaskFeedback, ExecuteTaskResult, HybridTrajectory};
+
+/// What the solve of the goal's plan reported.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SolveReport {
+    pub cost: f64,
+    pub iterations: u32,
+    pub solve_time: f64,
+    pub n_steps: u32,
+    pub message: String,
+}
+
+/// The controlled end that took over.
+#[derive(Debug, Clone)]
+struct Ending {
+    /// Its plan, or `None` when the running plan was already ending at rest.
+    plan: Option<PlannedTrajectory>,
+    reason: &'static str,
+    /// Plant time the execution was cut short.
+    at: f64,
+}
+
+/// An execution being followed.
+#[derive(Debug, Clone)]
+pub struct Execution {
+    pub plan: PlannedTrajectory,
+    reference: Vec<f64>,
+    scorer: Scorer,
+    report: SolveReport,
+    ending: Option<Ending>,
+    /// The latest joint state: (t, theta).
+    last: Option<(f64, f64)>,
+}
+
+impl Execution {
+    /// Follows `plan`, published as `msg`.
+    pub fn new(plan: PlannedTrajectory, msg: &HybridTrajectory, report: SolveReport) -> Self {
+        Self {
+            scorer: Scorer::new(PhaseTimes::of(msg), msg.theta_ref.clone()),
+            reference: msg.theta_ref.clone(),
+            plan,
+            report,
+            ending: None,
+            last: None,
+        }
+    }
+
+    pub fn plan_id(&self) -> u64 {
+        self.plan.plan_id
+    }
+
+    /// Whether it has been cut short already.
+    pub fn ending(&self) -> Option<&'static str> {
+        self.ending.as_ref().map(|e| e.reason)
+    }
+
+    /// Cut short at plant time `at` for `reason` (one of [`end_reason`]); `stop` is the plan
+    /// of the controlled end (`None`: the running plan ends at rest by itself).
+    pub fn cut(&mut self, reason: &'static str, at: f64, stop: Option<PlannedTrajectory>) {
+        self.ending = Some(Ending {
+            plan: stop,
+            reason,
+            at,
+        });
+    }
+
+    /// A joint state.
+    pub fn joint_state(&mut self, t: f64, theta: f64, theta_dot: f64) {
+        // The task is scored until it was cut short, not through the end that replaced it.
+        if self.ending.as_ref().is_none_or(|e| t < e.at) {
+            self.scorer.joint_state(t, theta, theta_dot);
+        }
+        self.last = Some((t, theta));
+    }
+
+    /// A motor command of this plan (or of its controlled end) at `t`.
+    pub fn motor(&mut self, plan_id: u64, t: f64, torque: f64) {
+        if plan_id == self.plan.plan_id && self.ending.as_ref().is_none_or(|e| t < e.at) {
+            self.scorer.motor(t, torque);
+        }
+    }
+
+    /// The load cell's PAM torque at `t`.
+    pub fn pam(&mut self, t: f64, torque: f64) {
+        if self.ending.as_ref().is_none_or(|e| t < e.at) {
+            self.scorer.pam(t, torque);
+        }
+    }
+
+    /// The plan that decides the end: the controlled end's, or the goal's.
+    fn last_plan(&self) -> &PlannedTrajectory {
+        self.ending
+            .as_ref()
+            .and_then(|e| e.plan.as_ref())
+            .unwrap_or(&self.plan)
+    }
+
+    /// Whether it is over at plant time `t`: the last plan's steps are behind (a plan that
+    /// holds its end, or a swing-up held up by the LQR, is over at its last step too).
+    pub fn over(&self, t: f64) -> bool {
+        t >= self.last_plan().end()
+    }
+
+    /// The feedback now.
+    pub fn feedback(&self) -> ExecuteTaskFeedback {
+        let Some((t, theta)) = self.last else {
+            return ExecuteTaskFeedback {
+                phase: "lead_in".into(),
+                plan_id: self.plan.plan_id,
+                ..Default::default()
+            };
+        };
+        let plan = self.last_plan();
+        let stopping = self.ending.as_ref().is_some_and(|e| t >= e.at);
+        let (phase, theta_ref, progress) = match plan.step_at(t) {
+            _ if self.over(t) => ("done", plan.states.last().map_or(theta, |x| x[0]), 1.0),
+            None => ("lead_in", theta, 0.0),
+            Some(s) => {
+                let name = if stopping {
+                    "stopping"
+                } else {
+                    match s.phase {
+                        Phase::LeadIn => "lead_in",
+                        Phase::Tracking => "tracking",
+                        Phase::End => "end",
+                        Phase::Hold => "hold",
+                    }
+                };
+                let r = if std::ptr::eq(plan, &self.plan) {
+                    self.reference.get(s.index).copied().unwrap_or(s.state[0])
+                } else {
+                    s.state[0]
+                };
+                (name, r, (s.index + 1) as f64 / plan.len().max(1) as f64)
+            }
+        };
+        let score = self.scorer.score();
+        ExecuteTaskFeedback {
+            phase: phase.into(),
+            progress,
+            time: t,
+            theta,
+            theta_ref,
+            tracking_error: theta - theta_ref,
+            rms_error: if score.rms_error.is_finite() {
+                score.rms_error
+            } else {
+                0.0
+            },
+            pam_share: score.pam_share,
+            plan_id: plan.plan_id,
+        }
+    }
+
+    /// The scores so far.
+    pub fn score(&self) -> ExecutionScore {
+        self.scorer.score()
+    }
+
+    /// The result: completed, or why and how it ended.
+    pub fn result(&self) -> ExecuteTaskResult {
+        let s = self.scorer.score();
+        let (success, reason, stop_plan_id) = match &self.ending {
+            None => (true, end_reason::COMPLETED, 0),
+            Some(e) => (false, e.reason, e.plan.as_ref().map_or(0, |p| p.plan_id)),
+        };
+        let message = match &self.ending {
+            None => format!("{}; executed to its end", self.report.message),
+            Some(e) => format!(
+                "{}; {} at t = {:.3} s, then brought to rest by {}",
+                self.report.message,
+                e.reason,
+                e.at,
+                match &e.plan {
+                    Some(p) => format!("plan {}", p.plan_id),
+                    None => "its own controlled end".into(),
+                }
+            ),
+        };
+        ExecuteTaskResult {
+            success,
+            end_reason: reason.into(),
+            message,
+            plan_id: self.plan.plan_id,
+            stop_plan_id,
+            cost: self.report.cost,
+            iterations: self.report.iterations,
+            solve_time: self.report.solve_time,
+            n_steps: self.report.n_steps,
+            samples: s.samples as u32,
+            rms_error: if s.rms_error.is_finite() {
+                s.rms_error
+            } else {
+                0.0
+            },
+            max_abs_error: s.max_abs_error,
+            pam_share: s.pam_share,
+            final_theta: s.final_theta,
+            final_theta_dot: s.final_theta_dot,
+            lead_in_max_motor: s.lead_in_max_motor,
+            task_max_motor: s.task_max_motor,
+            end_max_motor: s.end_max_motor,
+            rest_after: s.rest_after,
+        }
+    }
+
+    /// A result for a goal that ended before any plan ran (a failed solve, a lost arm).
+    pub fn aborted(message: String) -> ExecuteTaskResult {
+        ExecuteTaskResult {
+            success: false,
+            end_reason: end_reason::ABORTED.into(),
+            message,
+            ..Default::default()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use pe_hybrid::model::{Control, State};
+    use pe_hybrid::phases::PhaseSpan;
+    use pe_hybrid_msgs::Header;
+
+    fn plan(id: u64, start: f64, n: usize) -> (PlannedTrajectory, HybridTrajectory) {
+        let dt = 0.01;
+        let mut p = PlannedTrajectory::task_only(
+            id,
+            start,
+            dt,
+            vec![State::new(0.5, 0.0, 0.0); n],
+            vec![Control::zeros(); n],
+            vec![nalgebra::Matrix2x3::zeros(); n],
+        );
+        p.span = PhaseSpan {
+            tracking_start: 10,
+            tracking_end: n - 10,
+            hold_at_end: false,
+        };
+        let v = vec![0.0; n];
+        let msg = HybridTrajectory {
+            header: Header::at(crate::ros::time::to_time(start)),
+            plan_id: id,
+            dt,
+            t: (0..n).map(|k| k as f64 * dt).collect(),
+            theta: vec![0.5; n],
+            theta_dot: v.clone(),
+            tau_pam: v.clone(),
+            u_pam: v.clone(),
+            tau_motor: v.clone(),
+            theta_ref: vec![0.5; n],
+            theta_dot_ref: v,
+            feedback_gains: vec![0.0; 6 * n],
+            tracking_start: 10,
+            tracking_end: (n - 10) as u32,
+            gentle_motor_limit: 0.0,
+            hold_at_end: false,
+        };
+        (p, msg)
+    }
+
+    #[test]
+    fn feedback_follows_the_phases_and_a_cut_is_scored_only_before_it() {
+        let (p, msg) = plan(7, 1.0, 100);
+        let mut e = Execution::new(p, &msg, SolveReport::default());
+        e.joint_state(1.05, 0.4, 0.0);
+        assert_eq!(e.feedback().phase, "lead_in");
+        e.joint_state(1.2, 0.52, 0.0);
+        let f = e.feedback();
+        assert_eq!(f.phase, "tracking");
+        assert!((f.tracking_error - 0.02).abs() < 1e-12 && f.plan_id == 7);
+        assert!((f.progress - 0.21).abs() < 1e-9, "{}", f.progress);
+        // Canceled at 1.5: a 2 s controlled end takes over.
+        let (stop, _) = plan(8, 1.5, 200);
+        e.cut(end_reason::CANCELED, 1.5, Some(stop));
+        e.joint_state(1.6, 3.0, 0.0);
+        let f = e.feedback();
+        assert_eq!((f.phase.as_str(), f.plan_id), ("stopping", 8));
+        assert!(!e.over(3.4) && e.over(3.5));
+        let r = e.result();
+        assert!(!r.success);
+        assert_eq!(
+            (r.end_reason.as_str(), r.plan_id, r.stop_plan_id),
+            ("canceled", 7, 8)
+        );
+        // The sample at 1.6 (after the cut) is not in the task's score.
+        assert!(
+            (r.max_abs_error - 0.02).abs() < 1e-12,
+            "{}",
+            r.max_abs_error
+        );
+        assert!(r.message.contains("canceled") && r.message.contains("plan 8"));
+    }
+
+    #[test]
+    fn an_execution_run_to_its_end_succeeds() {
+        let (p, msg) = plan(3, 0.0, 50);
+        let mut e = Execution::new(p, &msg, SolveReport::default());
+        e.joint_state(0.5, 0.5, 0.0);
+        assert!(e.over(0.5));
+        assert_eq!(e.feedback().phase, "done");
+        let r = e.result();
+        assert!(r.success && r.end_reason == "completed" && r.stop_plan_id == 0);
+    }
+}

@@ -1,0 +1,688 @@
+//! The planner's loop: `~/plan`, the `~/execute_task` action, `~/stop`, and what they read
+//! (joint states, the PAM's state, the motor's commands, the plant bridge's suite block).
+//!
+//! An execution (a goal, or a plan requested with `execute: true`) is followed until its
+//! last step. A cancel, `~/stop` or a preempting goal ends it through a controlled end from
+//! where the arm will be when that end takes over (docs/model.md §13), never by dropping the
+//! arm: the controllers follow the running plan until then ([`PlanFollower`]).
+//!
+//! [`PlanFollower`]: pe_hybrid::control::PlanFollower
+
+use super::{failure, interpret, solve, ArmState, PlannerParams, Request, Solved};
+use crate::convert::{joint_trajectory_msg, planned_trajectory, trajectory_msg};
+use crate::nodes::execution::{Execution, SolveReport};
+use crate::nodes::{shutdown_signal, NodeError};
+use crate::ros::diagnostics::Diagnostics;
+use crate::ros::time::{to_seconds, to_time};
+use crate::ros::{qos, Logger, RosNode};
+use crate::topics;
+use futures::{FutureExt, StreamExt};
+use pe_hybrid::control::PlannedTrajectory;
+use pe_hybrid::plan::plan;
+use pe_hybrid::preset::{Overrides, Preset};
+use pe_hybrid::stopping::{predicted_state, stop_task};
+use pe_hybrid::task::TaskKind;
+use pe_hybrid::State;
+use pe_hybrid_msgs::*;
+use ros2_client::action::{AsyncActionServer, ExecutingGoalHandle, GoalEndStatus};
+use ros2_client::Publisher;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+type Server = AsyncActionServer<ExecuteTaskGoal, ExecuteTaskResult, ExecuteTaskFeedback>;
+
+/// The plan the controllers follow, and its swing's `(frequency, amplitude, offset)`.
+struct Running {
+    plan: PlannedTrajectory,
+    swing: Option<(f64, f64, f64)>,
+}
+
+/// The swing of a request, if it is one.
+fn swing_of(request: &Request) -> Option<(f64, f64, f64)> {
+    let Request::Plan(p) = request else {
+        return None;
+    };
+    let (preset, overrides) = &**p;
+    match preset.to_spec(overrides).ok()?.kind {
+        TaskKind::Swing {
+            frequency,
+            amplitude,
+            offset,
+        } => Some((frequency, amplitude, offset)),
+        _ => None,
+    }
+}
+
+/// The plan request of a goal: the same fields, executed.
+fn goal_request(g: &ExecuteTaskGoal) -> PlanTrajectoryRequest {
+    PlanTrajectoryRequest {
+        task: g.task.clone(),
+        preset: g.preset.clone(),
+        frequency: g.frequency,
+        amplitude: g.amplitude,
+        offset: g.offset,
+        duration: g.duration,
+        target_angle: g.target_angle,
+        execute: true,
+    }
+}
+
+/// The trajectory topics of the planner.
+struct Outlets {
+    traj: Publisher<HybridTrajectory>,
+    joint: Publisher<JointTrajectory>,
+}
+
+impl Outlets {
+    async fn publish(&self, msg: HybridTrajectory) -> Result<(), String> {
+        let jt = joint_trajectory_msg(&msg);
+        self.traj
+            .async_publish(msg)
+            .await
+            .map_err(|e| format!("could not publish the trajectory: {e:?}"))?;
+        // The standard layout is a courtesy: its failure does not fail the plan.
+        let _ = self.joint.async_publish(jt).await;
+        Ok(())
+    }
+}
+
+/// Solves `request` from `x0` off the executor.
+async fn solve_off(
+    request: Request,
+    x0: Option<State>,
+    params: &PlannerParams,
+) -> Result<Solved, String> {
+    let (model, phases) = (params.model, params.phases);
+    tokio::task::spawn_blocking(move || solve(&request, x0, &model, &phases))
+        .await
+        .map_err(|e| format!("solver task failed: {e}"))?
+}
+
+/// Solves the controlled end of `running` from `t_s` (`None`: it is ending at rest by itself).
+async fn solve_stop(
+    running: Option<&Running>,
+    t_s: f64,
+    arm: &ArmState,
+    params: &PlannerParams,
+) -> Result<Option<(HybridTrajectory, f64)>, String> {
+    let preset = Preset::builtin(&params.swing_preset).map_err(|e| e.to_string())?;
+    let base = preset
+        .to_spec(&Overrides::default())
+        .map_err(|e| e.to_string())?;
+    let measured = State::new(arm.theta, arm.theta_dot, arm.pam_torque.max(0.0));
+    let Some(spec) = stop_task(
+        running.map(|r| (&r.plan, r.swing)),
+        t_s,
+        measured,
+        arm.stamp,
+        base.weights,
+        base.motor_limit,
+        &params.phases,
+    ) else {
+        return Ok(None);
+    };
+    let (model, solver) = (params.model, preset.solver);
+    let p = tokio::task::spawn_blocking(move || plan(&model, &spec, &solver, |_| {}))
+        .await
+        .map_err(|e| format!("solver task failed: {e}"))?
+        .map_err(|e| format!("solver: {e}"))?;
+    Ok(Some((trajectory_msg(&p, 0, Some(t_s)), p.metrics.solve_ms)))
+}
+
+/// Sends a goal's result, off the loop: it waits for the client's `get_result` (rclpy asks
+/// right after acceptance; a client that never asks is given up on after a minute).
+fn send_result(
+    server: &Arc<Server>,
+    goal: ExecutingGoalHandle<ExecuteTaskGoal>,
+    status: GoalEndStatus,
+    result: ExecuteTaskResult,
+    log: Logger,
+) {
+    let server = Arc::clone(server);
+    tokio::spawn(async move {
+        let reason = result.end_reason.clone();
+        let gid = goal.goal_id();
+        match tokio::time::timeout(
+            Duration::from_secs(60),
+            server.send_result_response(goal, status, result),
+        )
+        .await
+        {
+            Ok(Ok(())) => log.info(&format!("goal {gid:?}: result sent ({reason})")),
+            Ok(Err(e)) => log.warn(&format!("goal {gid:?}: result not sent: {e:?}")),
+            Err(_) => log.warn(&format!(
+                "goal {gid:?}: no get_result request within 60 s; result dropped"
+            )),
+        }
+    });
+}
+
+/// The loop's state.
+struct Planner {
+    rn: RosNode<PlannerParams>,
+    log: Logger,
+    diag: Diagnostics,
+    out: Outlets,
+    server: Arc<Server>,
+    next_id: u64,
+    arm: Option<ArmState>,
+    last_pam: f64,
+    mismatch: Option<String>,
+    suite_seen: bool,
+    running: Option<Running>,
+    goal: Option<(ExecutingGoalHandle<ExecuteTaskGoal>, Execution)>,
+}
+
+impl Planner {
+    fn new_id(&mut self) -> u64 {
+        self.next_id += 1;
+        self.next_id
+    }
+
+    /// Why an execution cannot start now, naming what is missing.
+    fn cannot_execute(&self, params: &PlannerParams) -> Option<String> {
+        let fresh = self
+            .arm
+            .filter(|a| a.received.elapsed().as_secs_f64() <= params.state_timeout);
+        if let Some(d) = &self.mismatch {
+            Some(format!(
+                "cannot execute: the planner's model differs from the plant bridge's ({d})"
+            ))
+        } else if fresh.is_none() {
+            Some(format!(
+                "cannot execute: no joint state from the arm on {} in the last {} s",
+                self.rn
+                    .names
+                    .resolve(topics::JOINT_STATES)
+                    .unwrap_or_default(),
+                params.state_timeout
+            ))
+        } else if !self.suite_seen {
+            Some(format!(
+                "cannot execute: the plant bridge has not announced its model on {} yet",
+                self.rn.names.resolve(topics::SUITE).unwrap_or_default()
+            ))
+        } else {
+            None
+        }
+    }
+
+    /// When a new executed plan (or a controlled end) takes over: `execute_lead` after the
+    /// latest joint state.
+    fn takeover_time(&self, params: &PlannerParams) -> f64 {
+        self.arm.map_or(0.0, |a| a.stamp) + params.execute_lead
+    }
+
+    /// Where the arm will be at `t_s`: on the running plan (predicted), or as measured.
+    fn state_at(&self, t_s: f64) -> Option<State> {
+        let a = self.arm?;
+        let measured = State::new(a.theta, a.theta_dot, a.pam_torque.max(0.0));
+        Some(match &self.running {
+            Some(r) => predicted_state(&r.plan, t_s, measured, a.stamp),
+            None => measured,
+        })
+    }
+
+    /// Solves and publishes an executed plan for `request`, starting at `t_s`.
+    async fn execute(
+        &mut self,
+        request: Request,
+        t_s: f64,
+        params: &PlannerParams,
+    ) -> Result<(Solved, PlannedTrajectory), String> {
+        let x0 = self.state_at(t_s);
+        let swing = swing_of(&request);
+        let solved = solve_off(request, x0, params).await?;
+        let id = self.new_id();
+        let mut msg = solved.msg.clone();
+        msg.plan_id = id;
+        msg.header = Header::at(to_time(t_s));
+        let plan = planned_trajectory(&msg)?.ok_or("the plan has no start")?;
+        self.out.publish(msg).await?;
+        self.warn_if_late(id, t_s);
+        self.running = Some(Running {
+            plan: plan.clone(),
+            swing,
+        });
+        Ok((solved, plan))
+    }
+
+    fn warn_if_late(&mut self, id: u64, t_s: f64) {
+        // The plant ran while we solved (faster than real time in lockstep).
+        if let Some(a) = self.arm {
+            if a.stamp > t_s {
+                let msg = format!(
+                    "plan {id} was published {:.3} s after its start (raise execute_lead)",
+                    a.stamp - t_s
+                );
+                self.log.warn(&msg);
+                self.diag.report(DiagnosticStatus::WARN, &msg, &[], a.stamp);
+            }
+        }
+    }
+
+    /// Ends whatever runs through a controlled end, for `reason`; the message says what.
+    async fn stop(
+        &mut self,
+        reason: &'static str,
+        params: &PlannerParams,
+    ) -> Result<String, String> {
+        let arm = self.arm.ok_or("no joint state from the arm yet")?;
+        let t_s = self.takeover_time(params);
+        let still = arm.theta.abs() < 0.05 && arm.theta_dot.abs() < 0.05;
+        let active = self
+            .running
+            .as_ref()
+            .is_some_and(|r| !r.plan.finished(arm.stamp) || r.plan.span.hold_at_end);
+        if !active && still && self.goal.is_none() {
+            return Ok("nothing to stop: the arm hangs at rest".into());
+        }
+        let stop = solve_stop(self.running.as_ref(), t_s, &arm, params).await?;
+        let what = match stop {
+            None => {
+                if let Some((_, e)) = self.goal.as_mut() {
+                    e.cut(reason, t_s, None);
+                }
+                "the plan was already in its controlled end: it finishes at rest".to_string()
+            }
+            Some((mut msg, solve_ms)) => {
+                let id = self.new_id();
+                msg.plan_id = id;
+                let plan = planned_trajectory(&msg)?.ok_or("the stop has no start")?;
+                let secs = plan.len() as f64 * plan.dt;
+                self.out.publish(msg).await?;
+                self.warn_if_late(id, t_s);
+                if let Some((_, e)) = self.goal.as_mut() {
+                    e.cut(reason, t_s, Some(plan.clone()));
+                }
+                self.running = Some(Running { plan, swing: None });
+                format!(
+                    "plan {id} brings the arm to rest from t = {t_s:.3} s ({secs:.1} s, solved in {solve_ms:.1} ms)"
+                )
+            }
+        };
+        self.log.info(&format!("{reason}: {what}"));
+        Ok(what)
+    }
+
+    /// A goal has been accepted and is executing: plan it and follow it.
+    async fn start_goal(
+        &mut self,
+        handle: ExecutingGoalHandle<ExecuteTaskGoal>,
+        request: Request,
+        params: &PlannerParams,
+    ) {
+        let t_s = self.takeover_time(params);
+        match self.execute(request, t_s, params).await {
+            Ok((solved, plan)) => {
+                let report = SolveReport {
+                    cost: solved.cost,
+                    iterations: solved.iterations as u32,
+                    solve_time: solved.solve_ms * 1e-3,
+                    n_steps: solved.n_steps as u32,
+                    message: format!(
+                        "{}: {} steps, plan {}",
+                        solved.what, solved.n_steps, plan.plan_id
+                    ),
+                };
+                self.log.info(&format!(
+                    "goal {:?}: {}, executing at t = {t_s:.3} s",
+                    handle.goal_id(),
+                    report.message
+                ));
+                let mut msg = solved.msg;
+                msg.plan_id = plan.plan_id;
+                msg.header = Header::at(to_time(t_s));
+                self.goal = Some((handle, Execution::new(plan, &msg, report)));
+            }
+            Err(e) => {
+                self.log
+                    .warn(&format!("goal {:?} aborted: {e}", handle.goal_id()));
+                send_result(
+                    &self.server,
+                    handle,
+                    GoalEndStatus::Aborted,
+                    Execution::aborted(e),
+                    self.log.clone(),
+                );
+            }
+        }
+    }
+
+    /// Answers `~/plan`.
+    async fn serve_plan(&mut self, req: &PlanTrajectoryRequest) -> PlanTrajectoryResponse {
+        let params = self.rn.params();
+        let stamp = self.arm.map_or(0.0, |a| a.stamp);
+        let request = match interpret(req, &params) {
+            Ok(r) => r,
+            Err(message) => {
+                self.log.warn(&format!("rejected request: {message}"));
+                self.diag.report(
+                    DiagnosticStatus::WARN,
+                    &format!("rejected request: {message}"),
+                    &[],
+                    stamp,
+                );
+                return failure(message);
+            }
+        };
+        let outcome = if req.execute {
+            if let Some((h, _)) = &self.goal {
+                let message = format!(
+                    "cannot execute: goal {:?} of ~/execute_task is executing (cancel it, or call ~/stop)",
+                    h.goal_id()
+                );
+                self.log.warn(&message);
+                return failure(message);
+            }
+            if let Some(message) = self.cannot_execute(&params) {
+                self.log.warn(&message);
+                return failure(message);
+            }
+            let t_s = self.takeover_time(&params);
+            self.execute(request, t_s, &params)
+                .await
+                .map(|(solved, plan)| (solved, plan.plan_id, Some(t_s)))
+        } else {
+            match solve_off(request, None, &params).await {
+                Err(e) => Err(e),
+                Ok(solved) => {
+                    let id = self.new_id();
+                    let mut msg = solved.msg.clone();
+                    msg.plan_id = id;
+                    msg.header = Header::at(to_time(0.0));
+                    self.out.publish(msg).await.map(|()| (solved, id, None))
+                }
+            }
+        };
+        match outcome {
+            Err(e) => failure(e),
+            Ok((p, id, start)) => {
+                let message = format!(
+                    "{}: {} steps, cost {:.6e}, {} iterations, {:.1} ms, {}{}",
+                    p.what,
+                    p.n_steps,
+                    p.cost,
+                    p.iterations,
+                    p.solve_ms,
+                    p.stop,
+                    start.map_or(String::new(), |s| format!(", executing at t = {s:.3} s"))
+                );
+                self.log.info(&message);
+                self.diag.report(
+                    if p.converged {
+                        DiagnosticStatus::OK
+                    } else {
+                        DiagnosticStatus::WARN
+                    },
+                    if p.converged {
+                        "last plan converged"
+                    } else {
+                        "last plan did not converge"
+                    },
+                    &[
+                        ("plan_id", id.to_string()),
+                        ("cost", format!("{:.6e}", p.cost)),
+                        ("iterations", p.iterations.to_string()),
+                        ("stop", p.stop.clone()),
+                    ],
+                    stamp,
+                );
+                PlanTrajectoryResponse {
+                    success: true,
+                    message,
+                    plan_id: id,
+                    cost: p.cost,
+                    iterations: p.iterations as u32,
+                    solve_time: p.solve_ms * 1e-3,
+                    n_steps: p.n_steps as u32,
+                }
+            }
+        }
+    }
+
+    /// The running goal's result, when it is over at `t`.
+    fn finish_goal_if_over(&mut self, t: f64) {
+        if !self.goal.as_ref().is_some_and(|(_, e)| e.over(t)) {
+            return;
+        }
+        let (h, e) = self.goal.take().expect("checked");
+        let status = match e.ending() {
+            None => GoalEndStatus::Succeeded,
+            Some(end_reason::CANCELED) => GoalEndStatus::Canceled,
+            Some(_) => GoalEndStatus::Aborted,
+        };
+        let _ = self
+            .server
+            .publish_feedback(h.clone(), e.feedback())
+            .now_or_never();
+        let r = e.result();
+        self.log.info(&format!(
+            "goal {:?} over ({}): RMS {:.4} rad over {} samples, PAM share {:.3}",
+            h.goal_id(),
+            r.end_reason,
+            r.rms_error,
+            r.samples,
+            r.pam_share
+        ));
+        send_result(&self.server, h, status, r, self.log.clone());
+    }
+}
+
+pub async fn run() -> Result<(), NodeError> {
+    let mut rn =
+        RosNode::<PlannerParams>::start("planner", "/pe_arm").map_err(NodeError::Config)?;
+    let cfg = |e: String| NodeError::Config(e);
+    let plan_server = rn
+        .server::<PlanTrajectoryRequest, PlanTrajectoryResponse>(
+            "~/plan",
+            &plan_trajectory_service_type(),
+        )
+        .map_err(cfg)?;
+    let action = rn
+        .action_server::<ExecuteTaskGoal, ExecuteTaskResult, ExecuteTaskFeedback>(
+            "~/execute_task",
+            &execute_task_action_type(),
+        )
+        .map_err(cfg)?;
+    let stop_server = rn
+        .server::<TriggerRequest, TriggerResponse>("~/stop", &trigger_service_type())
+        .map_err(cfg)?;
+    let out = Outlets {
+        traj: rn
+            .publisher::<HybridTrajectory>("~/trajectory", qos::latched())
+            .map_err(cfg)?,
+        joint: rn
+            .publisher::<JointTrajectory>("~/joint_trajectory", qos::latched())
+            .map_err(cfg)?,
+    };
+    let js_sub = rn
+        .subscription::<JointState>(topics::JOINT_STATES, qos::reliable(10))
+        .map_err(cfg)?;
+    let pam_sub = rn
+        .subscription::<PamState>(topics::PAM_STATE, qos::reliable(10))
+        .map_err(cfg)?;
+    let motor_sub = rn
+        .subscription::<MotorCommand>(topics::MOTOR_COMMAND, qos::reliable(50))
+        .map_err(cfg)?;
+    let suite_sub = rn
+        .subscription::<StringMsg>(topics::SUITE, qos::latched())
+        .map_err(cfg)?;
+    let diag = rn.diagnostics().map_err(cfg)?;
+    rn.spin().map_err(cfg)?;
+    let log = rn.logger.clone();
+    log.info(&format!(
+        "serving {}, {} and {} ({:?} service mapping)",
+        rn.names.resolve("~/plan").unwrap_or_default(),
+        rn.names.resolve("~/execute_task").unwrap_or_default(),
+        rn.names.resolve("~/stop").unwrap_or_default(),
+        rn.env.service_mapping()
+    ));
+    let next_id: u64 = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis() as u64)
+        .unwrap_or(1)
+        * 1000;
+    let mut js = Box::pin(js_sub.async_stream());
+    let mut pam = Box::pin(pam_sub.async_stream());
+    let mut motor = Box::pin(motor_sub.async_stream());
+    let mut requests = Box::pin(plan_server.receive_request_stream());
+    let mut stops = Box::pin(stop_server.receive_request_stream());
+    let mut suites = Box::pin(suite_sub.async_stream());
+    let shutdown = shutdown_signal();
+    tokio::pin!(shutdown);
+    let mut p = Planner {
+        rn,
+        log,
+        diag,
+        out,
+        server: Arc::new(AsyncActionServer::new(action)),
+        next_id,
+        arm: None,
+        last_pam: 0.0,
+        mismatch: None,
+        suite_seen: false,
+        running: None,
+        goal: None,
+    };
+    p.diag.report(DiagnosticStatus::OK, "ready", &[], 0.0);
+    let mut feedback =
+        tokio::time::interval(Duration::from_secs_f64(1.0 / p.rn.params().feedback_rate));
+    feedback.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let server = Arc::clone(&p.server);
+
+    loop {
+        tokio::select! {
+            _ = &mut shutdown => break,
+            Some(Ok((m, _))) = pam.next() => {
+                if m.torque.is_finite() {
+                    p.last_pam = m.torque;
+                    if let Some((_, e)) = p.goal.as_mut() {
+                        e.pam(to_seconds(&m.header.stamp), m.torque);
+                    }
+                }
+            }
+            Some(Ok((m, _))) = motor.next() => {
+                if let Some((_, e)) = p.goal.as_mut() {
+                    e.motor(m.plan_id, to_seconds(&m.header.stamp), m.torque);
+                }
+            }
+            Some(Ok((m, _))) = suites.next() => {
+                let here = pe_hybrid::suite::SuiteBlock::new(&p.rn.params().model, None);
+                match crate::convert::suite_mismatch(&here, &m.data) {
+                    Ok(d) => {
+                        if let Some(d) = &d {
+                            let msg = format!("the planner's model differs from the plant bridge's: {d}; executions are refused until they agree");
+                            p.log.error(&msg);
+                            p.diag.report(DiagnosticStatus::ERROR, &msg, &[], p.arm.map_or(0.0, |a| a.stamp));
+                        }
+                        p.mismatch = d;
+                        p.suite_seen = true;
+                    }
+                    Err(e) => p.log.warn(&format!("unreadable suite block from the plant bridge: {e}")),
+                }
+            }
+            Some(Ok((m, _))) = js.next() => {
+                let ok = m.position.first().is_some_and(|v| v.is_finite())
+                    && m.velocity.first().is_some_and(|v| v.is_finite());
+                if ok {
+                    let a = ArmState {
+                        stamp: to_seconds(&m.header.stamp),
+                        theta: m.position[0],
+                        theta_dot: m.velocity[0],
+                        pam_torque: p.last_pam,
+                        received: Instant::now(),
+                    };
+                    p.arm = Some(a);
+                    if let Some((_, e)) = p.goal.as_mut() {
+                        e.joint_state(a.stamp, a.theta, a.theta_dot);
+                    }
+                    p.finish_goal_if_over(a.stamp);
+                }
+            }
+            _ = feedback.tick() => {
+                if let Some((h, e)) = &p.goal {
+                    if let Err(err) = server.publish_feedback(h.clone(), e.feedback()).await {
+                        p.log.debug(&format!("feedback not published: {err:?}"));
+                    }
+                }
+            }
+            r = server.receive_new_goal() => {
+                let Ok(handle) = r else { continue };
+                let gid = handle.goal_id();
+                let Some(goal) = server.get_new_goal(handle.clone()) else { continue };
+                let params = p.rn.params();
+                let refusal = match interpret(&goal_request(&goal), &params) {
+                    Err(e) => Some(e),
+                    Ok(_) if p.goal.is_some() && params.busy_goal == "reject" => Some(format!(
+                        "goal {} is executing (parameter busy_goal = reject): cancel it first",
+                        p.goal.as_ref().map_or(String::new(), |(h, _)| format!("{:?}", h.goal_id())))),
+                    Ok(_) => p.cannot_execute(&params),
+                };
+                if let Some(why) = refusal {
+                    // ROS 2's goal response has no reason: it goes to the log (/rosout) and
+                    // /diagnostics, naming the goal and the field.
+                    let msg = format!("rejected goal {gid:?}: {why}");
+                    p.log.warn(&msg);
+                    p.diag.report(DiagnosticStatus::WARN, &msg, &[], p.arm.map_or(0.0, |a| a.stamp));
+                    if let Err(e) = server.reject_goal(handle).await {
+                        p.log.warn(&format!("could not reject goal {gid:?}: {e:?}"));
+                    }
+                    continue;
+                }
+                let request = interpret(&goal_request(&goal), &params).expect("checked above");
+                let Ok(accepted) = server.accept_goal(handle).await else { continue };
+                let Ok(executing) = server.start_executing_goal(accepted).await else { continue };
+                if let Some((old, mut e)) = p.goal.take() {
+                    // Preempted: the new goal's plan takes over from where the arm will be.
+                    let t_s = p.takeover_time(&params);
+                    e.cut(end_reason::PREEMPTED, t_s, None);
+                    p.log.info(&format!("goal {:?} preempted by goal {gid:?}", old.goal_id()));
+                    send_result(&server, old, GoalEndStatus::Aborted, e.result(), p.log.clone());
+                }
+                p.start_goal(executing, request, &params).await;
+            }
+            r = server.receive_cancel_request() => {
+                let Ok(cancel) = r else { continue };
+                let mine = p.goal.as_ref().map(|(h, _)| h.goal_id()).filter(|id| cancel.contains_goal(id));
+                let ids: Vec<_> = mine.into_iter().collect();
+                if let Err(e) = server.respond_to_cancel_requests(&cancel, ids.into_iter()).await {
+                    p.log.warn(&format!("could not answer a cancel request: {e:?}"));
+                }
+                if mine.is_some() && p.goal.as_ref().is_some_and(|(_, e)| e.ending().is_none()) {
+                    let params = p.rn.params();
+                    if let Err(e) = p.stop(end_reason::CANCELED, &params).await {
+                        p.log.error(&format!("cancel: no controlled end: {e}"));
+                    }
+                }
+            }
+            Some(r) = stops.next() => {
+                let Ok((id, _)) = r else { continue };
+                let params = p.rn.params();
+                let already = p.goal.as_ref().and_then(|(_, e)| e.ending());
+                let reply = match already {
+                    Some(reason) => TriggerResponse { success: true, message: format!("already ending ({reason})") },
+                    None => match p.stop(end_reason::STOPPED, &params).await {
+                        Ok(m) => TriggerResponse { success: true, message: m },
+                        Err(e) => TriggerResponse { success: false, message: e },
+                    },
+                };
+                if let Err(e) = stop_server.async_send_response(id, reply).await {
+                    p.log.warn(&format!("could not answer ~/stop: {e:?}"));
+                }
+            }
+            Some(r) = requests.next() => {
+                let (id, req) = match r {
+                    Ok(x) => x,
+                    Err(e) => { p.log.warn(&format!("bad service request: {e:?}")); continue; }
+                };
+                let reply = p.serve_plan(&req).await;
+                if let Err(e) = plan_server.async_send_response(id, reply).await {
+                    p.log.warn(&format!("could not send the reply: {e:?}"));
+                }
+            }
+        }
+    }
+    p.log.info("shutting down");
+    Ok(())
+}

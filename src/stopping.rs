@@ -1,0 +1,304 @@
+//! The controlled end of an execution cut short (a cancel, a stop, a preemption): which end
+//! the arm gets from where it will be when the end starts, and its reference
+//! (docs/model.md §13).
+//!
+//! - A swing (in its task, or in the fade-in of its lead-in) ends the way it would have
+//!   ended: the sinusoid continued from where it is, faded out over whole periods, held at
+//!   the offset, lowered to the hanging arm and settled (or held, end mode `hold`).
+//! - Anything else (a swing still moving to its offset, a swing-up, the excite task, an arm
+//!   held after its plan) comes to rest where it is, with a smooth brake to a stop, and is
+//!   then lowered to the hanging arm at `rest_speed` and settled.
+//! - A plan already in its controlled end, and ending at rest, is left to finish.
+//!
+//! Either way the whole plan is "end" steps: the motor stays within the gentle limit, in the
+//! optimizer's bounds and in the motor stabilizer's clamp.
+
+use crate::control::PlannedTrajectory;
+use crate::cost::Weights;
+use crate::model::State;
+use crate::phases::{
+    lower_and_settle, smooth_step, whole_periods, PhaseSettings, PhaseSpan, PhasedReference,
+    SwingPhases,
+};
+use crate::task::{TaskKind, TaskSpec};
+
+/// A swing's sinusoid to fade out, continued from task time `task_time`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SwingFade {
+    pub frequency: f64,
+    pub amplitude: f64,
+    pub offset: f64,
+    /// The sinusoid's phase at the end's start is `2 pi frequency task_time`.
+    pub task_time: f64,
+}
+
+/// Which controlled end.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StopKind {
+    /// The plan is already ending at rest: nothing to add.
+    Finish,
+    /// The swing's own end from where it is.
+    SwingEnd(SwingFade),
+    /// A brake to a stop, then lowered to the hanging arm.
+    ComeToRest,
+}
+
+/// A swing's `(frequency, amplitude, offset)`.
+pub type SwingParams = (f64, f64, f64);
+
+/// What is executing when the stop comes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Executing {
+    /// The swing's `(frequency, amplitude, offset)`, `None` for other tasks.
+    pub swing: Option<SwingParams>,
+    pub span: PhaseSpan,
+    /// The plan's steps.
+    pub n: usize,
+    pub dt: f64,
+}
+
+/// The end to give a plan whose step `k` is the first one the stop replaces (`None`: no plan
+/// is executing, the arm is held or idle).
+pub fn stop_kind(executing: Option<&Executing>, k: usize, settings: &PhaseSettings) -> StopKind {
+    let Some(e) = executing else {
+        return StopKind::ComeToRest;
+    };
+    if k >= e.n {
+        return StopKind::ComeToRest;
+    }
+    if k >= e.span.tracking_end {
+        return if e.span.hold_at_end {
+            StopKind::ComeToRest
+        } else {
+            StopKind::Finish
+        };
+    }
+    let Some((frequency, amplitude, offset)) = e.swing else {
+        return StopKind::ComeToRest;
+    };
+    let at = |task_time: f64, amplitude: f64| {
+        StopKind::SwingEnd(SwingFade {
+            frequency,
+            amplitude,
+            offset,
+            task_time,
+        })
+    };
+    if k >= e.span.tracking_start {
+        return at((k - e.span.tracking_start) as f64 * e.dt, amplitude);
+    }
+    // In the lead-in: its last `fade` seconds fade the sinusoid in (docs/model.md §12).
+    let n_fade = (whole_periods(settings.fade_time, frequency) / e.dt).round() as usize;
+    let fade = n_fade as f64 * e.dt;
+    let fade_start = e.span.tracking_start.saturating_sub(n_fade);
+    if n_fade > 0 && k >= fade_start {
+        let tau = (k - fade_start) as f64 * e.dt;
+        let (grown, _) = smooth_step(tau / fade);
+        at(tau - fade, amplitude * grown)
+    } else {
+        StopKind::ComeToRest
+    }
+}
+
+/// The reference of a controlled end from `from = (angle, rate)`, sampled at `dt`; its span
+/// is all end (`tracking_start = tracking_end = 0`). `None` for [`StopKind::Finish`].
+pub fn stop_reference(
+    kind: &StopKind,
+    settings: &PhaseSettings,
+    from: (f64, f64),
+    dt: f64,
+) -> Option<PhasedReference> {
+    let mut r = Vec::new();
+    let hold_at_end = match kind {
+        StopKind::Finish => return None,
+        StopKind::SwingEnd(f) => {
+            let swing = SwingPhases {
+                offset: f.offset,
+                amplitude: f.amplitude,
+                frequency: f.frequency,
+                duration: 0.0,
+            };
+            swing.end_from(settings, f.task_time, dt, &mut r)
+        }
+        StopKind::ComeToRest => {
+            // v(t) = v0 (1 - 3 x^2 + 2 x^3): no overshoot, the peak deceleration is
+            // 1.5 |v0| / T = stop_decel.
+            let (p0, v0) = from;
+            let brake = (1.5 * v0.abs() / settings.stop_decel).max(0.5);
+            let n = (brake / dt).round() as usize;
+            let brake = n as f64 * dt;
+            let stop_at = p0 + 0.5 * v0 * brake;
+            for k in 0..n {
+                r.push(crate::phases::quintic(
+                    p0,
+                    v0,
+                    stop_at,
+                    0.0,
+                    brake,
+                    k as f64 * dt,
+                ));
+            }
+            lower_and_settle(settings, stop_at, dt, &mut r);
+            false
+        }
+    };
+    Some(PhasedReference {
+        reference: r,
+        span: PhaseSpan {
+            tracking_start: 0,
+            tracking_end: 0,
+            hold_at_end,
+        },
+    })
+}
+
+/// Where the arm will be at `t_s` while the controllers follow `plan`: the plan's angle and
+/// rate there, off by as much as the arm (`measured` at `measured_at`) is off the plan now
+/// (a new plan starting on the plan's own state would have its gains slam the arm onto it),
+/// with the measured PAM torque (the valve lags). `measured` when the plan has no step at
+/// `t_s`.
+pub fn predicted_state(
+    plan: &PlannedTrajectory,
+    t_s: f64,
+    measured: State,
+    measured_at: f64,
+) -> State {
+    let off = plan.step_at(measured_at).map_or((0.0, 0.0), |s| {
+        (measured[0] - s.state[0], measured[1] - s.state[1])
+    });
+    plan.step_at(t_s).map_or(measured, |s| {
+        State::new(s.state[0] + off.0, s.state[1] + off.1, measured[2])
+    })
+}
+
+/// The task that ends what `running` does (the plan being followed, and its swing's
+/// `(frequency, amplitude, offset)` if it is one) from plant time `t_s`, when the stop's plan
+/// takes over; `None` when the running plan is already ending at rest. It starts where the
+/// arm will be then: the running plan's state at `t_s` (the controllers follow it until
+/// then), off by as much as the arm `measured` at `measured_at` is off the plan, with the
+/// measured PAM torque; or `measured` when no plan covers `t_s`. `weights` and `motor_limit` are the
+/// optimizer's (a swing preset's); the motor stays within `settings.lead_in_motor_limit`.
+pub fn stop_task(
+    running: Option<(&PlannedTrajectory, Option<SwingParams>)>,
+    t_s: f64,
+    measured: State,
+    measured_at: f64,
+    weights: Weights,
+    motor_limit: f64,
+    settings: &PhaseSettings,
+) -> Option<TaskSpec> {
+    let (kind, x0) = match running {
+        Some((plan, swing)) => {
+            let k = ((t_s - plan.start) / plan.dt + 1e-6).floor().max(0.0) as usize;
+            let executing = Executing {
+                swing,
+                span: plan.span,
+                n: plan.len(),
+                dt: plan.dt,
+            };
+            let x0 = predicted_state(plan, t_s, measured, measured_at);
+            (stop_kind(Some(&executing), k, settings), x0)
+        }
+        None => (StopKind::ComeToRest, measured),
+    };
+    let fade = match kind {
+        StopKind::Finish => return None,
+        StopKind::SwingEnd(f) => Some(f),
+        StopKind::ComeToRest => None,
+    };
+    Some(TaskSpec {
+        kind: TaskKind::Stop { fade },
+        duration: 0.0,
+        weights,
+        motor_limit,
+        initial_state: Some(State::new(x0[0], x0[1], x0[2].max(0.0))),
+        phases: Some(*settings),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    const DT: f64 = 0.004;
+
+    fn swing_exec(tracking_start: usize, tracking_end: usize, n: usize) -> Executing {
+        Executing {
+            swing: Some((2.0, 0.3, 0.5)),
+            span: PhaseSpan {
+                tracking_start,
+                tracking_end,
+                hold_at_end: false,
+            },
+            n,
+            dt: DT,
+        }
+    }
+
+    #[test]
+    fn a_swing_in_its_task_fades_out_from_where_it_is_and_ends_at_rest() {
+        let s = PhaseSettings::default();
+        let e = swing_exec(500, 3000, 4500);
+        let kind = stop_kind(Some(&e), 1250, &s);
+        let StopKind::SwingEnd(f) = kind else {
+            panic!("{kind:?}")
+        };
+        assert!((f.task_time - 3.0).abs() < 1e-12 && f.amplitude == 0.3);
+        // It starts on the swing's reference at that time, angle and rate.
+        let w = 2.0 * PI * 2.0;
+        let here = (0.5 + 0.3 * (w * 3.0).sin(), 0.3 * w * (w * 3.0).cos());
+        let r = stop_reference(&kind, &s, here, DT).unwrap();
+        assert!((r.reference[0].0 - here.0).abs() < 1e-9);
+        assert!((r.reference[0].1 - here.1).abs() < 1e-9);
+        // And ends hanging at rest, all "end" steps.
+        assert_eq!(*r.reference.last().unwrap(), (0.0, 0.0));
+        assert_eq!((r.span.tracking_start, r.span.tracking_end), (0, 0));
+        // Continuous: no step in the reference larger than its rate allows.
+        for p in r.reference.windows(2) {
+            assert!((p[1].0 - p[0].0).abs() <= 0.3 * w * DT * 1.5 + 1e-9);
+        }
+    }
+
+    #[test]
+    fn which_end_depends_on_where_the_plan_is() {
+        let s = PhaseSettings::default();
+        let e = swing_exec(500, 3000, 4500);
+        // In the fade-in (the last second of the lead-in): faded out from what has grown.
+        match stop_kind(Some(&e), 400, &s) {
+            StopKind::SwingEnd(f) => assert!(f.amplitude > 0.0 && f.amplitude < 0.3),
+            k => panic!("{k:?}"),
+        }
+        // Still moving to the offset: brake and lower.
+        assert_eq!(stop_kind(Some(&e), 100, &s), StopKind::ComeToRest);
+        // Already in the controlled end: left to finish.
+        assert_eq!(stop_kind(Some(&e), 3500, &s), StopKind::Finish);
+        // After the plan, or a swing-up, or nothing: brake and lower.
+        assert_eq!(stop_kind(Some(&e), 4600, &s), StopKind::ComeToRest);
+        let up = Executing { swing: None, ..e };
+        assert_eq!(stop_kind(Some(&up), 1000, &s), StopKind::ComeToRest);
+        assert_eq!(stop_kind(None, 0, &s), StopKind::ComeToRest);
+    }
+
+    #[test]
+    fn coming_to_rest_brakes_without_overshoot_then_lowers() {
+        let s = PhaseSettings::default();
+        let from = (2.5, 3.0);
+        let r = stop_reference(&StopKind::ComeToRest, &s, from, DT).unwrap();
+        assert_eq!(r.reference[0], from);
+        let brake = (1.5 * 3.0 / s.stop_decel).max(0.5);
+        let stop_at = 2.5 + 0.5 * 3.0 * brake;
+        let peak = r.reference.iter().map(|p| p.0).fold(f64::MIN, f64::max);
+        assert!(peak <= stop_at + 1e-6, "overshoot: {peak} > {stop_at}");
+        // The rate never changes sign in the brake, and the deceleration stays within the limit.
+        let n_brake = (brake / DT).round() as usize;
+        for p in r.reference[..n_brake].windows(2) {
+            assert!(p[1].1 >= -1e-9);
+            assert!((p[1].1 - p[0].1).abs() / DT <= s.stop_decel * 1.01);
+        }
+        assert_eq!(*r.reference.last().unwrap(), (0.0, 0.0));
+        // Lowered no faster than rest_speed on average.
+        let n = r.reference.len() as f64;
+        assert!(n * DT >= brake + stop_at / s.rest_speed);
+    }
+}
