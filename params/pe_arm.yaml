@@ -11,6 +11,8 @@
     max_duration: 30.0      # [s]
     execute_lead: 0.2       # execution starts this long after the latest joint state [s]
     state_timeout: 1.0      # [s]
+    busy_goal: reject       # a goal while another executes: reject | preempt (the running one ends "preempted")
+    feedback_rate: 10.0     # [Hz] ~/execute_task feedback
     phases:                 # an executed swing's lead-in and controlled end (docs/model.md §12)
       lead_in_motor_limit: 30.0  # [N m] |tau_m| in the lead-in and the end (the excite task's too)
       lead_in_speed: 0.5    # [rad/s] the move to the swing's offset (at least 1 s)
@@ -18,6 +20,7 @@
       end_mode: rest        # rest: lowered to the hanging arm | hold: held at the offset
       hold_time: 1.0        # [s] at rest at the offset before the move down
       rest_speed: 0.3       # [rad/s] the move down (at least 1 s)
+      stop_decel: 8.0       # [rad/s^2] a cancel or stop that must brake decelerates at most this (docs/model.md §13)
       settle_time: 1.0      # [s] at rest, hanging, before the plan ends
 /pe_arm/pam_converter:
   ros__parameters:
@@ -50,6 +53,8 @@
     publish_clock: true
     safe_together: true
     joint_name: knee
+    robot_description: true # the arm's URDF on /robot_description (from the model and the safety limits)
+    tf_rate: 50.0           # [Hz] the knee's transform on /tf (0: none, e.g. with robot_state_publisher)
     safety:                 # enforced whatever the controllers send (README: Safety)
       angle_min: -1.6       # [rad] beyond: PAM vented, motor may only push back
       angle_max: 4.0        # [rad]

@@ -27,5 +27,6 @@ pub mod safety;
 pub mod stopping;
 pub mod suite;
 pub mod task;
+pub mod urdf;
 
 pub use model::{Control, State};

@@ -15,7 +15,7 @@
 
 use crate::control::PlannedTrajectory;
 use crate::cost::Weights;
-use crate::model::State;
+use crate::model::{HybridDynamics, State};
 use crate::phases::{
     lower_and_settle, smooth_step, whole_periods, PhaseSettings, PhaseSpan, PhasedReference,
     SwingPhases,
@@ -152,37 +152,49 @@ pub fn stop_reference(
     })
 }
 
-/// Where the arm will be at `t_s` while the controllers follow `plan`: the plan's angle and
-/// rate there, off by as much as the arm (`measured` at `measured_at`) is off the plan now
-/// (a new plan starting on the plan's own state would have its gains slam the arm onto it),
-/// with the measured PAM torque (the valve lags). `measured` when the plan has no step at
-/// `t_s`.
+/// Where the arm will be at `t_s` while the controllers follow `plan`: the model rolled
+/// forward from the arm as measured (`measured` at `measured_at`), step by step, under the
+/// plan's feed-forward and gains, `u_k + L_k (x - x_k)`, the motor within the step's limit.
+/// (The plan's own state at `t_s` would be off by the arm's deviation from the plan, and a
+/// new plan starting there would have its gains slam the arm onto it.) `measured` when the
+/// plan has no step at `measured_at` or at `t_s`.
 pub fn predicted_state(
     plan: &PlannedTrajectory,
     t_s: f64,
     measured: State,
     measured_at: f64,
+    dynamics: &HybridDynamics,
 ) -> State {
-    let off = plan.step_at(measured_at).map_or((0.0, 0.0), |s| {
-        (measured[0] - s.state[0], measured[1] - s.state[1])
-    });
-    plan.step_at(t_s).map_or(measured, |s| {
-        State::new(s.state[0] + off.0, s.state[1] + off.1, measured[2])
-    })
+    let (Some(first), Some(last)) = (plan.step_at(measured_at), plan.step_at(t_s)) else {
+        return measured;
+    };
+    let mut x = measured;
+    let limit = |k: usize| {
+        let s = plan.step_at(plan.start + k as f64 * plan.dt);
+        s.and_then(|s| s.motor_limit).unwrap_or(f64::INFINITY)
+    };
+    for k in first.index..last.index.min(plan.len()) {
+        let dx = x - plan.states[k];
+        let mut u = plan.controls[k] + plan.gains[k] * dx;
+        let m = limit(k);
+        u[1] = u[1].clamp(-m, m);
+        x = dynamics.step(&x, &u);
+    }
+    x
 }
 
 /// The task that ends what `running` does (the plan being followed, and its swing's
 /// `(frequency, amplitude, offset)` if it is one) from plant time `t_s`, when the stop's plan
 /// takes over; `None` when the running plan is already ending at rest. It starts where the
 /// arm will be then: the running plan's state at `t_s` (the controllers follow it until
-/// then), off by as much as the arm `measured` at `measured_at` is off the plan, with the
-/// measured PAM torque; or `measured` when no plan covers `t_s`. `weights` and `motor_limit` are the
+/// then), predicted from the arm `measured` at plant time `measured_at`
+/// ([`predicted_state`]); or `measured` when no plan covers `t_s`. `weights` and `motor_limit` are the
 /// optimizer's (a swing preset's); the motor stays within `settings.lead_in_motor_limit`.
 pub fn stop_task(
     running: Option<(&PlannedTrajectory, Option<SwingParams>)>,
     t_s: f64,
-    measured: State,
-    measured_at: f64,
+    (measured, measured_at): (State, f64),
+    dynamics: &HybridDynamics,
     weights: Weights,
     motor_limit: f64,
     settings: &PhaseSettings,
@@ -196,7 +208,7 @@ pub fn stop_task(
                 n: plan.len(),
                 dt: plan.dt,
             };
-            let x0 = predicted_state(plan, t_s, measured, measured_at);
+            let x0 = predicted_state(plan, t_s, measured, measured_at, dynamics);
             (stop_kind(Some(&executing), k, settings), x0)
         }
         None => (StopKind::ComeToRest, measured),
@@ -286,7 +298,8 @@ mod tests {
         let from = (2.5, 3.0);
         let r = stop_reference(&StopKind::ComeToRest, &s, from, DT).unwrap();
         assert_eq!(r.reference[0], from);
-        let brake = (1.5 * 3.0 / s.stop_decel).max(0.5);
+        // The brake lasts whole steps.
+        let brake = ((1.5 * 3.0 / s.stop_decel).max(0.5) / DT).round() * DT;
         let stop_at = 2.5 + 0.5 * 3.0 * brake;
         let peak = r.reference.iter().map(|p| p.0).fold(f64::MIN, f64::max);
         assert!(peak <= stop_at + 1e-6, "overshoot: {peak} > {stop_at}");

@@ -70,8 +70,8 @@ fn cancel(preset: &str, frequency: Option<f64>, at: impl Fn(&Plan) -> f64) -> St
     let stop_spec = stop_task(
         Some((&exec, swing)),
         t_s,
-        measured,
-        seen.t,
+        (measured, seen.t),
+        &pe_hybrid::model::HybridDynamics::new(&model),
         base_spec.weights,
         base_spec.motor_limit,
         &phases,

@@ -144,6 +144,62 @@ pub fn joint_trajectory_msg(msg: &HybridTrajectory) -> pe_hybrid_msgs::JointTraj
     }
 }
 
+/// `control_msgs/msg/JointTrajectoryControllerState` of one control step, as
+/// joint_trajectory_controller fills it: `reference` the plan's step (effort: its planned
+/// total torque), `feedback` the measured state (effort: the load cell's PAM torque and the
+/// motor's command), `error` their difference, `output` the motor's command (effort); the
+/// deprecated `desired`/`actual` repeat `reference`/`feedback`.
+pub fn controller_state_msg(
+    header: Header,
+    step: &pe_hybrid::control::PlanStep,
+    since_start: f64,
+    measured: (f64, f64, f64),
+    motor: f64,
+) -> pe_hybrid_msgs::JointTrajectoryControllerState {
+    use pe_hybrid_msgs::motion::{Duration, JointTrajectoryPoint};
+    let (theta, theta_dot, pam) = measured;
+    let at = Duration::from_secs(since_start);
+    let point = |p: f64, v: f64, e: f64| JointTrajectoryPoint {
+        positions: vec![p],
+        velocities: vec![v],
+        accelerations: vec![],
+        effort: vec![e],
+        time_from_start: at,
+    };
+    let reference = point(
+        step.state[0],
+        step.state[1],
+        step.state[2] + step.control[1],
+    );
+    let feedback = point(theta, theta_dot, pam + motor);
+    let error = point(
+        step.state[0] - theta,
+        step.state[1] - theta_dot,
+        reference.effort[0] - feedback.effort[0],
+    );
+    pe_hybrid_msgs::JointTrajectoryControllerState {
+        header,
+        joint_names: vec![crate::topics::JOINT.to_string()],
+        desired: reference.clone(),
+        actual: feedback.clone(),
+        reference,
+        feedback,
+        error,
+        output: JointTrajectoryPoint {
+            effort: vec![motor],
+            time_from_start: at,
+            ..Default::default()
+        },
+        multi_dof_joint_names: vec![],
+        multi_dof_reference: Default::default(),
+        multi_dof_feedback: Default::default(),
+        multi_dof_error: Default::default(),
+        multi_dof_output: Default::default(),
+        multi_dof_desired: Default::default(),
+        multi_dof_actual: Default::default(),
+    }
+}
+
 /// Compares this node's suite block with the plant bridge's (JSON from `pe_arm/suite`): the
 /// differences as one line, `None` when they agree.
 pub fn suite_mismatch(
@@ -159,6 +215,39 @@ pub fn suite_mismatch(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_controller_state_has_reference_feedback_error_and_output() {
+        let step = pe_hybrid::control::PlanStep {
+            index: 3,
+            dt: 0.004,
+            state: State::new(0.5, 1.0, 20.0),
+            control: Control::new(0.0, 4.0),
+            gain: Matrix2x3::zeros(),
+            phase: pe_hybrid::phases::Phase::Tracking,
+            motor_limit: None,
+        };
+        let m = controller_state_msg(
+            Header::at(to_time(2.0)),
+            &step,
+            0.012,
+            (0.45, 1.5, 18.0),
+            5.0,
+        );
+        assert_eq!(m.joint_names, ["knee"]);
+        assert_eq!(m.reference.positions, [0.5]);
+        assert_eq!(m.reference.effort, [24.0]);
+        assert_eq!(m.feedback.effort, [23.0]);
+        assert!((m.error.positions[0] - 0.05).abs() < 1e-12);
+        assert!((m.error.velocities[0] + 0.5).abs() < 1e-12);
+        assert_eq!(m.output.effort, [5.0]);
+        assert_eq!(
+            (m.desired.clone(), m.actual.clone()),
+            (m.reference.clone(), m.feedback.clone())
+        );
+        assert_eq!(m.reference.time_from_start.nanosec, 12_000_000);
+        assert!(m.multi_dof_joint_names.is_empty());
+    }
     use pe_hybrid::model::ModelParams;
     use pe_hybrid::plan::plan;
     use pe_hybrid::preset::{Overrides, Preset};

@@ -119,4 +119,25 @@ pub const SUITE_TOPICS: &[SuiteTopic] = &[
         },
         recorder_depth: STREAM_RECORDER_DEPTH,
     },
+    SuiteTopic {
+        name: ROBOT_DESCRIPTION,
+        kind: Kind::StringMsg,
+        qos: OfferedQos {
+            reliable: true,
+            transient_local: true,
+            depth: 1,
+        },
+        recorder_depth: 1,
+    },
+    SuiteTopic {
+        name: TF,
+        kind: Kind::TFMessage,
+        qos: OfferedQos {
+            reliable: true,
+            transient_local: false,
+            depth: 100,
+        },
+        // 50 Hz: 40 s.
+        recorder_depth: 2_000,
+    },
 ];

@@ -178,6 +178,41 @@ fn lockstep_swing_tracks_and_swing_up_is_held_at_the_top() {
 
 #[test]
 #[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
+fn pe_request_cancels_a_swing_and_the_planner_brings_the_arm_to_rest() {
+    let _suite = Suite::start(
+        37,
+        true,
+        &[
+            "plant_bridge",
+            "pam_converter",
+            "motor_stabilizer",
+            "planner",
+        ],
+    );
+    // Canceled 4 s into the plan: in the 2 Hz swing's task (its lead-in is about 2.3 s).
+    let r = request(37, &["swing", "--freq", "2", "--cancel-after", "4"]);
+    assert_eq!(r["end_reason"], "canceled", "{r}");
+    assert_eq!(r["success"], true, "a cancel asked for is a success: {r}");
+    let stop = r["stop_plan_id"].as_u64().unwrap();
+    assert!(stop > r["plan_id"].as_u64().unwrap(), "{r}");
+    assert!(
+        r["message"]
+            .as_str()
+            .unwrap()
+            .contains(&format!("plan {stop}")),
+        "{r}"
+    );
+    // The task was scored until the cut: about 1.7 s of it, well tracked.
+    let samples = r["samples"].as_u64().unwrap();
+    assert!((300..600).contains(&samples), "{r}");
+    assert!(r["rms_error"].as_f64().unwrap() < 0.05, "{r}");
+    // Another request after it is served as usual (the planner is idle again).
+    let r = request(37, &["swing", "--freq", "2", "--duration", "1"]);
+    assert_eq!(r["end_reason"], "completed", "{r}");
+}
+
+#[test]
+#[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
 fn bad_requests_are_refused_by_field_and_the_planner_keeps_serving() {
     let _suite = Suite::start(32, false, &["planner"]);
     for (args, field) in [

@@ -11,7 +11,7 @@ Checks, one line each, "ok NAME" or "FAIL NAME: why":
   reject_while_busy   a second goal while the swing runs is rejected, and the swing goes on
   cancel_mid_swing    a cancel in the swing's task is accepted; the result is CANCELED with a
                       stop plan, and once that end takes over the arm comes to rest hanging,
-                      never faster than at the takeover
+                      never faster than in the second before or than the end asks
   stop_swing_up       ~/stop (std_srvs/Trigger) during a swing-up answers success; the result
                       is ABORTED "stopped", and the arm comes to rest hanging
 Exit code 0 when every check passed.
@@ -63,7 +63,8 @@ class Peer:
             self.js.append((time.monotonic(), t, m.position[0], m.velocity[0]))
 
     def _traj(self, m):
-        self.starts[m.plan_id] = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+        start = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+        self.starts[m.plan_id] = (start, max((abs(v) for v in m.theta_dot_ref), default=0.0))
 
     def _diag(self, m):
         self.diag.extend(s.message for s in m.status)
@@ -91,13 +92,13 @@ class Peer:
 
 def rest_after(peer, stop_plan_id):
     """The arm once the controlled end (plan `stop_plan_id`, its start on the trajectory
-    topic) took over: at rest hanging at the end, and never faster than when it took over,
-    by more than 0.5 rad/s."""
+    topic) took over: at rest hanging at the end, and never faster than it moved in the second
+    before, or than the end's reference asks, by more than 0.5 rad/s (a dropped arm speeds up)."""
     peer.spin_until(lambda: stop_plan_id in peer.starts, 5.0)
     if stop_plan_id not in peer.starts:
         return f"plan {stop_plan_id} not seen on the trajectory topic", ""
-    t0 = peer.starts[stop_plan_id]
-    before_speed = max((abs(s[3]) for s in peer.js if t0 - 0.1 <= s[1] <= t0), default=0.0)
+    t0, ref_speed = peer.starts[stop_plan_id]
+    before_speed = max((abs(s[3]) for s in peer.js if t0 - 1.0 <= s[1] <= t0), default=0.0)
     after = [s for s in peer.js if s[1] >= t0]
     if not after:
         return "no joint states after the end took over", ""
@@ -106,11 +107,12 @@ def rest_after(peer, stop_plan_id):
     why = []
     if abs(last[2]) > 0.05 or abs(last[3]) > 0.05:
         why.append(f"not at rest hanging at the end: theta {last[2]:.4f}, rate {last[3]:.4f}")
-    if top > before_speed + 0.5:
-        why.append(f"sped up to {top:.3f} rad/s (at the takeover {before_speed:.3f}): dropped")
+    if top > max(before_speed, ref_speed) + 0.5:
+        why.append(f"sped up to {top:.3f} rad/s (the second before: {before_speed:.3f}, "
+                   f"the end's reference: {ref_speed:.3f}): dropped")
     return "; ".join(why), (f"plan {stop_plan_id} from t = {t0:.3f} s: max speed {top:.3f} rad/s "
-                            f"(at the takeover {before_speed:.3f}), last theta {last[2]:.4f} "
-                            f"rate {last[3]:.4f}")
+                            f"(the second before {before_speed:.3f}, its reference {ref_speed:.3f}), "
+                            f"last theta {last[2]:.4f} rate {last[3]:.4f}")
 
 
 def main():

@@ -11,6 +11,8 @@ Checks, one line each, "ok NAME" or "FAIL NAME: why" (then indented details):
   plan_swing       /pe_arm/planner/plan (pe_hybrid_msgs/srv/PlanTrajectory) answers a 2 Hz swing
   trajectory       /pe_arm/planner/trajectory (transient local) holds the plan the reply named,
                    with n_steps samples and 6 gains a step
+  joint_trajectory /pe_arm/planner/joint_trajectory (trajectory_msgs) is the same plan, a point a step
+  robot_description /robot_description (std_msgs/String, transient local) is a URDF with the knee
   bad_task         an unknown task is refused (success false, the message names `task`), and the
                    planner still answers afterwards
   params_<node>    rclpy's parameter client lists, gets and describes every parameter of the node,
@@ -30,6 +32,8 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rcl_interfaces.msg import ParameterType
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory
 
 from pe_hybrid_msgs.msg import HybridTrajectory
 from pe_hybrid_msgs.srv import PlanTrajectory
@@ -123,6 +127,9 @@ def check_plan(node, ns, timeout):
     trajs = []
     sub = node.create_subscription(HybridTrajectory, f"{ns}/planner/trajectory",
                                    trajs.append, qos)
+    jts = []
+    jsub = node.create_subscription(JointTrajectory, f"{ns}/planner/joint_trajectory",
+                                    jts.append, qos)
     r = call_plan(node, client, timeout, task="swing", frequency=2.0)
     if r is None:
         report("plan_swing", f"no reply in {timeout} s")
@@ -149,6 +156,27 @@ def check_plan(node, ns, timeout):
                 why.append(f"phase bounds {t.tracking_start}..{t.tracking_end} outside 0..{n}")
             report("trajectory", "; ".join(why), f"plan_id={t.plan_id} dt={t.dt} steps={n} "
                    f"tracking={t.tracking_start}..{t.tracking_end}")
+        # The same plan in the standard layout: one point a step, joint knee, effort the
+        # planned total torque.
+        spin_until(node, lambda: len(jts) > 0 and len(jts[-1].points) == r.n_steps, timeout)
+        why = []
+        if not jts:
+            why.append(f"nothing on {ns}/planner/joint_trajectory")
+        else:
+            jt = jts[-1]
+            if list(jt.joint_names) != ["knee"] or len(jt.points) != r.n_steps:
+                why.append(f"joint_names {list(jt.joint_names)}, {len(jt.points)} points, not {r.n_steps}")
+            elif mine:
+                t = mine[-1]
+                k = r.n_steps // 2
+                p = jt.points[k]
+                if abs(p.positions[0] - t.theta[k]) > 1e-12 or \
+                        abs(p.effort[0] - (t.tau_pam[k] + t.tau_motor[k])) > 1e-9 or \
+                        abs(p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 - k * t.dt) > 1e-6:
+                    why.append(f"point {k} is not the plan's step: {p}")
+        report("joint_trajectory", "; ".join(why),
+               f"{len(jts[-1].points) if jts else 0} points, joint_names {list(jts[-1].joint_names) if jts else None}")
+    node.destroy_subscription(jsub)
     bad = call_plan(node, client, timeout, task="jump")
     good = call_plan(node, client, timeout, task="swing", frequency=2.0)
     why = []
@@ -160,6 +188,27 @@ def check_plan(node, ns, timeout):
     report("bad_task", "; ".join(why), f"refusal: {None if bad is None else bad.message!r}")
     node.destroy_subscription(sub)
     node.destroy_client(client)
+
+
+def check_description(node, timeout):
+    import xml.etree.ElementTree as ET
+    got = []
+    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    sub = node.create_subscription(String, "/robot_description", got.append, qos)
+    spin_until(node, lambda: bool(got), timeout)
+    node.destroy_subscription(sub)
+    if not got:
+        report("robot_description", f"nothing on /robot_description in {timeout} s")
+        return
+    try:
+        robot = ET.fromstring(got[-1].data)
+        joints = [(j.get("name"), j.get("type")) for j in robot.iter("joint")]
+        mass = [float(m.get("value")) for m in robot.iter("mass")]
+        why = "" if joints == [("knee", "revolute")] and mass else f"joints {joints}, masses {mass}"
+        report("robot_description", why, f"robot {robot.get('name')}: joints {joints}, link mass {mass}")
+    except ET.ParseError as e:
+        report("robot_description", f"not XML: {e}")
 
 
 def value_of(pv):
@@ -249,6 +298,7 @@ def main():
     check_graph(node, a.namespace, a.timeout)
     check_joint_states(node, a.namespace, a.timeout)
     check_plan(node, a.namespace, a.timeout)
+    check_description(node, a.timeout)
     for name in PARAM_CASES:
         check_params(node, a.namespace, name, a.timeout)
     node.destroy_node()

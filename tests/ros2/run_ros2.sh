@@ -15,6 +15,8 @@
 #                       started from the install (rclpy_peer.py)
 #   reject_bad_goals ... stop_swing_up  rclpy's ActionClient on ~/execute_task and ~/stop:
 #                       rejections, feedback, cancel, stop (rclpy_action_peer.py)
+#   bag_*               the recorder's bag of all that, read with rosbags: /robot_description,
+#                       /tf, and the arm brought to rest by each controlled end (bag_check.py)
 #
 #   tests/ros2/run_ros2.sh [CARGO_TARGET_DIR]
 # CARGO_TARGET_DIR (default: the checkout's target/) is where colcon's cargo build goes; one
@@ -141,9 +143,11 @@ nodes=$(grep -vc '^#' <<<"$plan")
 [ "$nodes" -ge 4 ] || why="${why:+$why; }$nodes nodes"
 report launch_resolves "$why" "$(head -1 <<<"$plan")" "$nodes nodes, every executable and params file in $prefix"
 
-"$LIB/pe_launch" pe_hybrid pe_arm.launch.yaml > "$WORK/suite.log" 2>&1 &
+# In real time: the lockstep overrides replaced by the main file again (execute_lead 0.2 s).
+"$LIB/pe_launch" pe_hybrid pe_arm.launch.yaml record:=true "bag:=$WORK/bag" \
+  "lockstep_params:=$prefix/share/pe_hybrid/params/pe_arm.yaml" > "$WORK/suite.log" 2>&1 &
 SUITE=$!
-stop_suite() { kill -INT $SUITE 2>/dev/null; for _ in $(seq 50); do kill -0 $SUITE 2>/dev/null || break; sleep 0.1; done; kill -KILL $SUITE 2>/dev/null; wait $SUITE 2>/dev/null; }
+stop_suite() { kill -INT $SUITE 2>/dev/null; for _ in $(seq 150); do kill -0 $SUITE 2>/dev/null || break; sleep 0.1; done; kill -KILL $SUITE 2>/dev/null; wait $SUITE 2>/dev/null; }
 trap stop_suite EXIT
 sleep 2
 out=$(timeout 300 python3 "$HERE/rclpy_peer.py" --timeout 20 2>&1)
@@ -160,4 +164,11 @@ if ! grep -q '^ok\|^FAIL' <<<"$out" || { [ $rc -ne 0 ] && ! grep -q '^FAIL' <<<"
 fi
 kill -0 $SUITE 2>/dev/null || report suite_alive "pe_launch ended during the checks" "$(tail -5 "$WORK/suite.log")"
 stop_suite; trap - EXIT
+# The recorder's bag, read with rosbags: the description, /tf, and the controlled ends.
+out=$("$ROOT/.venv/bin/python" "$HERE/bag_check.py" "$WORK/bag" 2>&1)
+rc=$?
+count "$out"
+if ! grep -q '^ok\|^FAIL' <<<"$out"; then
+  report bag_check "bag_check.py ended with status $rc without its checks" "$(tail -5 <<<"$out")"
+fi
 finish

@@ -4,7 +4,7 @@
 use byteorder::{BigEndian, LittleEndian};
 use pe_hybrid_msgs::{
     Clock, DiagnosticArray, HybridTrajectory, JointState, MotorCommand, PamState, PressureCommand,
-    RosType, Time,
+    RosType, StringMsg, TFMessage, Time,
 };
 use serde::{de::DeserializeOwned, Serialize};
 
@@ -60,6 +60,22 @@ stamped_by_header!(
     DiagnosticArray
 );
 
+/// A string has no stamp: its publish time is 0 (the bag's log time is its receive time).
+impl Stamped for StringMsg {
+    fn stamp(&self) -> Time {
+        Time::ZERO
+    }
+}
+
+/// A transform message: its first transform's stamp.
+impl Stamped for TFMessage {
+    fn stamp(&self) -> Time {
+        self.transforms
+            .first()
+            .map_or(Time::ZERO, |t| t.header.stamp)
+    }
+}
+
 impl Stamped for Clock {
     fn stamp(&self) -> Time {
         self.clock
@@ -89,7 +105,9 @@ macro_rules! with_suite_types {
             MotorCommand,
             HybridTrajectory,
             DiagnosticArray,
-            Clock
+            Clock,
+            StringMsg,
+            TFMessage
         );
     };
 }

@@ -125,8 +125,56 @@ const STRING: &str = "\
 string data
 ";
 
+const VECTOR3: &str = "\
+float64 x
+float64 y
+float64 z
+";
+
+const QUATERNION: &str = "\
+float64 x 0
+float64 y 0
+float64 z 0
+float64 w 1
+";
+
+const TRANSFORM: &str = "\
+geometry_msgs/Vector3 translation
+geometry_msgs/Quaternion rotation
+";
+
+const TRANSFORM_STAMPED: &str = "\
+std_msgs/Header header
+string child_frame_id
+geometry_msgs/Transform transform
+";
+
+const TF_MESSAGE: &str = "\
+geometry_msgs/TransformStamped[] transforms
+";
+
 /// Every definition known here.
 pub const ALL: &[MsgDef] = &[
+    MsgDef {
+        name: "geometry_msgs/msg/Vector3",
+        text: VECTOR3,
+    },
+    MsgDef {
+        name: "geometry_msgs/msg/Quaternion",
+        text: QUATERNION,
+    },
+    MsgDef {
+        name: "geometry_msgs/msg/Transform",
+        text: TRANSFORM,
+    },
+    MsgDef {
+        name: "geometry_msgs/msg/TransformStamped",
+        text: TRANSFORM_STAMPED,
+    },
+    MsgDef {
+        name: "tf2_msgs/msg/TFMessage",
+        text: TF_MESSAGE,
+    },
     MsgDef {
         name: "builtin_interfaces/msg/Time",
         text: TIME,
@@ -363,6 +411,14 @@ mod tests {
             (
                 "lifecycle_msgs/msg/TransitionEvent",
                 "RIHS01_d5f8873a2f0146498f812d7885c7327ce27e463d36811d8792f35ee38c0d6c38",
+            ),
+            (
+                "tf2_msgs/msg/TFMessage",
+                "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
+            ),
+            (
+                "geometry_msgs/msg/TransformStamped",
+                "RIHS01_0a241f87d04668d94099cbb5ba11691d5ad32c2f29682e4eb5653424bd275206",
             ),
         ] {
             assert_eq!(

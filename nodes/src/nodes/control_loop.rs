@@ -51,7 +51,22 @@ pub trait ControlLaw {
     ) -> (Self::Msg, Self::Status);
     /// The safe command.
     fn safe(&mut self, header: Header) -> Self::Msg;
+    /// Whether this law publishes `~/controller_state`.
+    const CONTROLLER_STATE: bool = false;
+    /// `~/controller_state` of a step (joint_trajectory_controller's layout), while a plan
+    /// has a step.
+    fn controller_state(
+        &self,
+        _sample: &ArmSample,
+        _plan: Option<&PlannedTrajectory>,
+        _cmd: &Self::Msg,
+    ) -> Option<JointTrajectoryControllerState> {
+        None
+    }
 }
+
+/// `~/controller_state` every this many control steps (50 Hz at 250 Hz).
+const CONTROLLER_STATE_EVERY: u64 = 5;
 
 /// Checks the timing parameters every controller has: the period is the model's `dt`.
 pub fn validate_timing(period: f64, stale_periods: u32, dt: f64) -> Result<(), String> {
@@ -102,6 +117,15 @@ pub async fn run<L: ControlLaw>(
     let suite_sub = rn
         .subscription::<StringMsg>(topics::SUITE, qos::latched())
         .map_err(cfg)?;
+    let state_pub = if L::CONTROLLER_STATE {
+        Some(
+            rn.publisher::<JointTrajectoryControllerState>("~/controller_state", qos::reliable(10))
+                .map_err(cfg)?,
+        )
+    } else {
+        None
+    };
+    let mut steps: u64 = 0;
     let mut diag = rn.diagnostics().map_err(cfg)?;
     rn.spin().map_err(cfg)?;
     let log = rn.logger.clone();
@@ -263,6 +287,14 @@ pub async fn run<L: ControlLaw>(
                     continue;
                 }
                 let (cmd, status) = law.command(m.header.clone(), &sample, follower.current());
+                if let Some(sp) = &state_pub {
+                    if steps.is_multiple_of(CONTROLLER_STATE_EVERY) {
+                        if let Some(st) = law.controller_state(&sample, follower.current(), &cmd) {
+                            let _ = sp.publish(st);
+                        }
+                    }
+                    steps += 1;
+                }
                 let report = last_status
                     .is_none_or(|(s, at)| s != status || at.elapsed() >= Duration::from_secs(1));
                 if report {

@@ -10,7 +10,7 @@ use crate::topics;
 use pe_hybrid::control::{MotorController, MotorMode, MotorSettings, PlannedTrajectory};
 use pe_hybrid::model::ModelParams;
 use pe_hybrid::State;
-use pe_hybrid_msgs::{DiagnosticStatus, Header, MotorCommand};
+use pe_hybrid_msgs::{DiagnosticStatus, Header, JointTrajectoryControllerState, MotorCommand};
 use serde::{Deserialize, Serialize};
 
 /// The stabilizer's parameters.
@@ -167,6 +167,25 @@ impl ControlLaw for MotorLaw {
             saturated: out.saturated,
         };
         (msg, status)
+    }
+
+    const CONTROLLER_STATE: bool = true;
+
+    fn controller_state(
+        &self,
+        s: &ArmSample,
+        plan: Option<&PlannedTrajectory>,
+        cmd: &MotorCommand,
+    ) -> Option<JointTrajectoryControllerState> {
+        let plan = plan?;
+        let step = plan.step_at(s.t)?;
+        Some(crate::convert::controller_state_msg(
+            cmd.header.clone(),
+            &step,
+            s.t - plan.start,
+            (s.theta, s.theta_dot, s.pam_torque.unwrap_or(step.state[2])),
+            cmd.torque,
+        ))
     }
 
     fn safe(&mut self, header: Header) -> MotorCommand {

@@ -378,9 +378,9 @@ mod tests {
             some.iter().map(|t| t.0.as_str()).collect::<Vec<_>>(),
             ["/pe_arm/joint_states", "/pe_arm/pam/state"]
         );
-        let e = select_topics(&["/tf".into()], resolve).unwrap_err();
+        let e = select_topics(&["/map".into()], resolve).unwrap_err();
         assert!(
-            e.contains("`/tf`") && e.contains("/pe_arm/joint_states"),
+            e.contains("`/map`") && e.contains("/pe_arm/joint_states"),
             "{e}"
         );
     }

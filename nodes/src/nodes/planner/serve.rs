@@ -113,8 +113,8 @@ async fn solve_stop(
     let Some(spec) = stop_task(
         running.map(|r| (&r.plan, r.swing)),
         t_s,
-        measured,
-        arm.stamp,
+        (measured, arm.stamp),
+        &pe_hybrid::model::HybridDynamics::new(&params.model),
         base.weights,
         base.motor_limit,
         &params.phases,
@@ -218,21 +218,61 @@ impl Planner {
         let a = self.arm?;
         let measured = State::new(a.theta, a.theta_dot, a.pam_torque.max(0.0));
         Some(match &self.running {
-            Some(r) => predicted_state(&r.plan, t_s, measured, a.stamp),
+            Some(r) => predicted_state(
+                &r.plan,
+                t_s,
+                measured,
+                a.stamp,
+                &pe_hybrid::model::HybridDynamics::new(&self.rn.params().model),
+            ),
             None => measured,
         })
     }
 
-    /// Solves and publishes an executed plan for `request`, starting at `t_s`.
-    async fn execute(
+    /// Takes the joint states that came while the loop was busy (a solve): in lockstep the
+    /// plant runs much faster than real time.
+    fn catch_up<S, X, E>(&mut self, js: &mut S)
+    where
+        S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
+    {
+        while let Some(Some(Ok((m, _)))) = js.next().now_or_never() {
+            if let (Some(a), Some(&theta), Some(&rate)) =
+                (self.arm.as_mut(), m.position.first(), m.velocity.first())
+            {
+                let t = to_seconds(&m.header.stamp);
+                if t >= a.stamp && theta.is_finite() && rate.is_finite() {
+                    (a.stamp, a.theta, a.theta_dot) = (t, theta, rate);
+                }
+            }
+        }
+    }
+
+    /// Solves and publishes an executed plan for `request`. While a plan runs, the new one
+    /// takes over `execute_lead` after the latest joint state, from where the arm will be
+    /// then; otherwise it starts `execute_lead` after the latest joint state once solved.
+    async fn execute<S, X, E>(
         &mut self,
         request: Request,
-        t_s: f64,
         params: &PlannerParams,
-    ) -> Result<(Solved, PlannedTrajectory), String> {
-        let x0 = self.state_at(t_s);
+        js: &mut S,
+    ) -> Result<(Solved, PlannedTrajectory), String>
+    where
+        S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
+    {
+        let t_guess = self.takeover_time(params);
+        let splice = self
+            .running
+            .as_ref()
+            .is_some_and(|r| r.plan.step_at(t_guess).is_some());
+        let x0 = self.state_at(t_guess);
         let swing = swing_of(&request);
         let solved = solve_off(request, x0, params).await?;
+        let t_s = if splice {
+            t_guess
+        } else {
+            self.catch_up(js);
+            self.takeover_time(params)
+        };
         let id = self.new_id();
         let mut msg = solved.msg.clone();
         msg.plan_id = id;
@@ -306,15 +346,18 @@ impl Planner {
     }
 
     /// A goal has been accepted and is executing: plan it and follow it.
-    async fn start_goal(
+    async fn start_goal<S, X, E>(
         &mut self,
         handle: ExecutingGoalHandle<ExecuteTaskGoal>,
         request: Request,
         params: &PlannerParams,
-    ) {
-        let t_s = self.takeover_time(params);
-        match self.execute(request, t_s, params).await {
+        js: &mut S,
+    ) where
+        S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
+    {
+        match self.execute(request, params, js).await {
             Ok((solved, plan)) => {
+                let t_s = plan.start;
                 let report = SolveReport {
                     cost: solved.cost,
                     iterations: solved.iterations as u32,
@@ -350,7 +393,14 @@ impl Planner {
     }
 
     /// Answers `~/plan`.
-    async fn serve_plan(&mut self, req: &PlanTrajectoryRequest) -> PlanTrajectoryResponse {
+    async fn serve_plan<S, X, E>(
+        &mut self,
+        req: &PlanTrajectoryRequest,
+        js: &mut S,
+    ) -> PlanTrajectoryResponse
+    where
+        S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
+    {
         let params = self.rn.params();
         let stamp = self.arm.map_or(0.0, |a| a.stamp);
         let request = match interpret(req, &params) {
@@ -379,10 +429,9 @@ impl Planner {
                 self.log.warn(&message);
                 return failure(message);
             }
-            let t_s = self.takeover_time(&params);
-            self.execute(request, t_s, &params)
+            self.execute(request, &params, js)
                 .await
-                .map(|(solved, plan)| (solved, plan.plan_id, Some(t_s)))
+                .map(|(solved, plan)| (solved, plan.plan_id, Some(plan.start)))
         } else {
             match solve_off(request, None, &params).await {
                 Err(e) => Err(e),
@@ -640,7 +689,7 @@ pub async fn run() -> Result<(), NodeError> {
                     p.log.info(&format!("goal {:?} preempted by goal {gid:?}", old.goal_id()));
                     send_result(&server, old, GoalEndStatus::Aborted, e.result(), p.log.clone());
                 }
-                p.start_goal(executing, request, &params).await;
+                p.start_goal(executing, request, &params, &mut js).await;
             }
             r = server.receive_cancel_request() => {
                 let Ok(cancel) = r else { continue };
@@ -676,7 +725,7 @@ pub async fn run() -> Result<(), NodeError> {
                     Ok(x) => x,
                     Err(e) => { p.log.warn(&format!("bad service request: {e:?}")); continue; }
                 };
-                let reply = p.serve_plan(&req).await;
+                let reply = p.serve_plan(&req, &mut js).await;
                 if let Err(e) = plan_server.async_send_response(id, reply).await {
                     p.log.warn(&format!("could not send the reply: {e:?}"));
                 }

@@ -77,6 +77,25 @@ pub async fn run() -> Result<(), NodeError> {
     }
 }
 
+/// The knee's transform at plant time `t`, angle `theta`: `shank` in `base_link`.
+fn knee_transform(t: f64, theta: f64) -> TFMessage {
+    use pe_hybrid_msgs::motion::{Quaternion, Transform, Vector3};
+    let [x, y, z, w] = pe_hybrid::urdf::knee_rotation(theta);
+    TFMessage {
+        transforms: vec![TransformStamped {
+            header: Header {
+                stamp: to_time(t),
+                frame_id: pe_hybrid::urdf::BASE_FRAME.into(),
+            },
+            child_frame_id: pe_hybrid::urdf::LINK_FRAME.into(),
+            transform: Transform {
+                translation: Vector3::default(),
+                rotation: Quaternion { x, y, z, w },
+            },
+        }],
+    }
+}
+
 /// The sample being answered.
 struct Pending {
     sample: Sample,
@@ -109,6 +128,13 @@ pub async fn run_with<D: PlantDriver>(
     let suite_pub = rn
         .publisher::<StringMsg>(topics::SUITE, qos::latched())
         .map_err(cfg)?;
+    let desc_pub = rn
+        .publisher::<StringMsg>(topics::ROBOT_DESCRIPTION, qos::latched())
+        .map_err(cfg)?;
+    // tf2's own QoS: reliable, volatile, depth 100.
+    let tf_pub = rn
+        .publisher::<TFMessage>(topics::TF, qos::reliable(100))
+        .map_err(cfg)?;
     let diag = rn.diagnostics().map_err(cfg)?;
     let mut lifecycle = LifecycleServer::new(&mut rn).map_err(cfg)?;
     rn.spin().map_err(cfg)?;
@@ -120,6 +146,24 @@ pub async fn run_with<D: PlantDriver>(
     let _ = suite_pub.publish(StringMsg {
         data: serde_json::to_string(&block).unwrap_or_default(),
     });
+    if params.robot_description {
+        let limits = pe_hybrid::urdf::JointLimits {
+            joint: params.joint_name.clone(),
+            lower: params.safety.angle_min,
+            upper: params.safety.angle_max,
+            velocity: params.safety.velocity_limit,
+            effort: params.safety.motor_torque_limit + params.model.limits.tau_p_max,
+        };
+        let urdf = pe_hybrid::urdf::arm_urdf(&params.model, &limits).map_err(cfg)?;
+        let _ = desc_pub.publish(StringMsg { data: urdf });
+    }
+    // Every tf_every-th sample's transform goes on /tf.
+    let tf_every = if params.tf_rate > 0.0 {
+        ((params.rate / params.tf_rate).round() as u64).max(1)
+    } else {
+        0
+    };
+    let mut samples: u64 = 0;
 
     let mut pcmds = Box::pin(pcmd_sub.async_stream());
     let mut mcmds = Box::pin(mcmd_sub.async_stream());
@@ -270,6 +314,10 @@ pub async fn run_with<D: PlantDriver>(
                 if params.publish_clock {
                     let _ = clock_pub.publish(Clock { clock: to_time(m.time) });
                 }
+                if tf_every > 0 && samples.is_multiple_of(tf_every) {
+                    let _ = tf_pub.publish(knee_transform(m.time, m.theta));
+                }
+                samples += 1;
                 if autostart {
                     autostart = autostart_step(&mut lifecycle, &mut guard, now(), started.elapsed() > AUTOSTART_PATIENCE, &log);
                 }

@@ -64,8 +64,13 @@ pub struct PlantBridgeParams {
     /// Activate (lifecycle `configure` + `activate`) at start-up. Off by default: the bridge
     /// reads and publishes, and applies nothing until activated through `~/change_state`.
     pub autostart: bool,
-    /// The joint's name in `joint_states`.
+    /// The joint's name in `joint_states`, the URDF and `/tf`.
     pub joint_name: String,
+    /// Publish the arm's URDF on `/robot_description` (transient local), built from the model
+    /// and the safety limits.
+    pub robot_description: bool,
+    /// The knee's transform on `/tf` this often [Hz] (0: none, e.g. with robot_state_publisher).
+    pub tf_rate: f64,
     /// If set, on shutdown write the loop's timing figures as JSON to this file.
     pub stats_file: String,
     /// Before the first step, wait until this many subscribers have matched both the joint
@@ -124,6 +129,8 @@ impl Default for PlantBridgeParams {
             safe_together: true,
             autostart: false,
             joint_name: "knee".into(),
+            robot_description: true,
+            tf_rate: 50.0,
             stats_file: String::new(),
             wait_for_subscribers: 0,
             safety: SafetyConfig::default(),
@@ -139,6 +146,12 @@ impl Default for PlantBridgeParams {
 
 impl NodeParams for PlantBridgeParams {
     fn validate(&self) -> Result<(), String> {
+        if !(self.tf_rate.is_finite() && self.tf_rate >= 0.0 && self.tf_rate <= self.rate) {
+            return Err(format!(
+                "parameter `tf_rate` = {} is out of range: must be in [0, rate = {}] Hz",
+                self.tf_rate, self.rate
+            ));
+        }
         if !(self.rate.is_finite() && self.rate >= 1.0 && self.rate <= 5000.0) {
             return Err(format!(
                 "parameter `rate` = {} is out of range: must be in [1, 5000] Hz",
