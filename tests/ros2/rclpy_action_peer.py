@@ -14,6 +14,8 @@ Checks, one line each, "ok NAME" or "FAIL NAME: why":
                       never faster than in the second before or than the end asks
   stop_swing_up       ~/stop (std_srvs/Trigger) during a swing-up answers success; the result
                       is ABORTED "stopped", and the arm comes to rest hanging
+  preempt             with busy_goal := preempt (set at run time), a second goal is accepted,
+                      the first ends ABORTED "preempted", and the second runs to its end
 Exit code 0 when every check passed.
 """
 import argparse
@@ -25,6 +27,8 @@ from action_msgs.msg import GoalStatus
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.action import ActionClient
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -232,6 +236,32 @@ def main():
         why.append(w)
     report("stop_swing_up", "; ".join(why), f"~/stop: {None if stop is None else stop.message!r}",
            f"result: {None if res is None else (res.status, res.result.end_reason)}", d)
+    # --- busy_goal: preempt, set at run time: a second goal takes over from the first -------
+    pc = AsyncParameterClient(node, f"{a.namespace}/planner")
+    why = []
+    if not pc.wait_for_services(timeout_sec=a.timeout):
+        why.append("the planner's parameter services are not available")
+    else:
+        res = peer.wait(pc.set_parameters([Parameter("busy_goal", value="preempt")]))
+        if res is None or not res.results[0].successful:
+            why.append(f"busy_goal := preempt refused: {res}")
+    peer.feedback.clear()
+    first = peer.send(task="swing", frequency=2.0, duration=4.0)
+    first_result = first.get_result_async() if first and first.accepted else None
+    peer.spin_until(lambda: any(f.phase == "tracking" for _, f in peer.feedback), 30.0)
+    second = peer.send(task="swing", frequency=1.0, duration=2.0)
+    r1 = peer.wait(first_result, 10.0) if first_result else None
+    if second is None or not second.accepted:
+        why.append("the second goal was not accepted")
+    if r1 is None or r1.status != GoalStatus.STATUS_ABORTED or r1.result.end_reason != "preempted":
+        why.append(f"the first goal's result: {None if r1 is None else (r1.status, r1.result.end_reason)}")
+    r2 = peer.wait(second.get_result_async(), 60.0) if second and second.accepted else None
+    if r2 is None or r2.status != GoalStatus.STATUS_SUCCEEDED:
+        why.append(f"the second goal's result: {None if r2 is None else (r2.status, r2.result.end_reason)}")
+    peer.wait(pc.set_parameters([Parameter("busy_goal", value="reject")]))
+    report("preempt", "; ".join(why),
+           f"first: {None if r1 is None else (r1.status, r1.result.end_reason, r1.result.message)}",
+           f"second: {None if r2 is None else (r2.status, r2.result.end_reason, r2.result.rms_error)}")
     node.destroy_node()
     rclpy.shutdown()
     return 0 if all(results) else 1

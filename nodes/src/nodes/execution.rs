@@ -173,6 +173,10 @@ impl Execution {
         };
         let message = match &self.ending {
             None => format!("{}; executed to its end", self.report.message),
+            Some(e) if e.reason == end_reason::PREEMPTED => format!(
+                "{}; preempted at t = {:.3} s: the next goal's plan took over from there",
+                self.report.message, e.at
+            ),
             Some(e) => format!(
                 "{}; {} at t = {:.3} s, then brought to rest by {}",
                 self.report.message,

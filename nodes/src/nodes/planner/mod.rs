@@ -64,6 +64,10 @@ impl Default for PlannerParams {
 }
 
 impl NodeParams for PlannerParams {
+    fn runtime_keys() -> &'static [&'static str] {
+        &["busy_goal"]
+    }
+
     fn validate(&self) -> Result<(), String> {
         for (key, name, task) in [
             ("swing_preset", &self.swing_preset, TaskType::Swing),
