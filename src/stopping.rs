@@ -22,6 +22,14 @@ use crate::phases::{
 };
 use crate::task::{TaskKind, TaskSpec};
 
+/// A stop that brakes (a swing-up, the excite task) ends within these angles [rad]: from
+/// just past the hanging arm's lower quarter to the upright, so that it never goes over the
+/// top nor past the safety layer's default `angle_min` (-1.6 rad).
+pub const STOP_BAND: (f64, f64) = (-std::f64::consts::FRAC_PI_2, std::f64::consts::PI);
+
+/// The shortest brake [s] (already beyond the band: stop at once).
+const MIN_BRAKE: f64 = 0.2;
+
 /// A swing's sinusoid to fade out, continued from task time `task_time`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SwingFade {
@@ -64,7 +72,15 @@ pub fn stop_kind(executing: Option<&Executing>, k: usize, settings: &PhaseSettin
         return StopKind::ComeToRest;
     };
     if k >= e.n {
-        return StopKind::ComeToRest;
+        // After the plan: a plan that ended at rest through its own end leaves the arm
+        // hanging; one without an end (a swing-up held up by the LQR) or holding its end is
+        // brought down.
+        let ended_at_rest = !e.span.hold_at_end && e.span.tracking_end < e.n;
+        return if ended_at_rest {
+            StopKind::Finish
+        } else {
+            StopKind::ComeToRest
+        };
     }
     if k >= e.span.tracking_end {
         return if e.span.hold_at_end {
@@ -122,10 +138,17 @@ pub fn stop_reference(
         }
         StopKind::ComeToRest => {
             // v(t) = v0 (1 - 3 x^2 + 2 x^3): no overshoot, the peak deceleration is
-            // 1.5 |v0| / T = stop_decel.
+            // 1.5 |v0| / T = stop_decel; the stop travels v0 T / 2. A fast arm would travel
+            // far (0.09 v0^2: 8 rad at the 9.4 rad/s of a swing-up's last swing), so the
+            // stop stays within STOP_BAND, braking harder where it must.
             let (p0, v0) = from;
-            let brake = (1.5 * v0.abs() / settings.stop_decel).max(0.5);
-            let n = (brake / dt).round() as usize;
+            let mut brake = (1.5 * v0.abs() / settings.stop_decel).max(0.5);
+            let (lo, hi) = STOP_BAND;
+            let bound = if v0 > 0.0 { hi.max(p0) } else { lo.min(p0) };
+            if v0 != 0.0 && (p0 + 0.5 * v0 * brake - bound) * v0.signum() > 0.0 {
+                brake = (2.0 * (bound - p0) / v0).max(MIN_BRAKE);
+            }
+            let n = ((brake / dt).round() as usize).max(1);
             let brake = n as f64 * dt;
             let stop_at = p0 + 0.5 * v0 * brake;
             for k in 0..n {
@@ -152,46 +175,54 @@ pub fn stop_reference(
     })
 }
 
-/// Where the arm will be at `t_s` while the controllers follow `plan`: the model rolled
-/// forward from the arm as measured (`measured` at `measured_at`), step by step, under the
-/// plan's feed-forward and gains, `u_k + L_k (x - x_k)`, the motor within the step's limit.
-/// (The plan's own state at `t_s` would be off by the arm's deviation from the plan, and a
-/// new plan starting there would have its gains slam the arm onto it.) `measured` when the
-/// plan has no step at `measured_at` or at `t_s`.
+/// Where the arm will be at `t_s` while the controllers follow `plans` (in the order they
+/// were sent; each takes over at its own start, as [`crate::control::PlanFollower`] does):
+/// the model rolled forward from the arm as measured (`measured` at `measured_at`), step by
+/// step, under the feed-forward and gains of the plan in force, `u_k + L_k (x - x_k)`, the
+/// motor within the step's limit. (A plan's own state would be off by the arm's deviation
+/// from it, and a new plan starting there would have its gains slam the arm onto it.)
+/// `measured` when no plan has a step at `measured_at`; the roll-out stops where no plan has
+/// one.
 pub fn predicted_state(
-    plan: &PlannedTrajectory,
+    plans: &[&PlannedTrajectory],
     t_s: f64,
     measured: State,
     measured_at: f64,
     dynamics: &HybridDynamics,
 ) -> State {
-    let (Some(first), Some(last)) = (plan.step_at(measured_at), plan.step_at(t_s)) else {
+    let in_force = |t: f64| {
+        plans
+            .iter()
+            .rev()
+            .find(|p| p.start <= t + 1e-9)
+            .and_then(|p| p.step_at(t))
+    };
+    let Some(dt) = plans.first().map(|p| p.dt) else {
         return measured;
     };
     let mut x = measured;
-    let limit = |k: usize| {
-        let s = plan.step_at(plan.start + k as f64 * plan.dt);
-        s.and_then(|s| s.motor_limit).unwrap_or(f64::INFINITY)
-    };
-    for k in first.index..last.index.min(plan.len()) {
-        let dx = x - plan.states[k];
-        let mut u = plan.controls[k] + plan.gains[k] * dx;
-        let m = limit(k);
+    let mut t = measured_at;
+    while t + 0.5 * dt < t_s {
+        let Some(s) = in_force(t) else { break };
+        let mut u = s.control + s.gain * (x - s.state);
+        let m = s.motor_limit.unwrap_or(f64::INFINITY);
         u[1] = u[1].clamp(-m, m);
         x = dynamics.step(&x, &u);
+        t += dt;
     }
     x
 }
 
-/// The task that ends what `running` does (the plan being followed, and its swing's
-/// `(frequency, amplitude, offset)` if it is one) from plant time `t_s`, when the stop's plan
-/// takes over; `None` when the running plan is already ending at rest. It starts where the
+/// The task that ends what runs (`plans`: the plans sent, in order, each with its swing's
+/// `(frequency, amplitude, offset)` if it is one; the one in force at `t_s` decides) from
+/// plant time `t_s`, when the stop's plan takes over; `None` when the plan in force is
+/// already ending at rest, or has ended so. It starts where the
 /// arm will be then: the running plan's state at `t_s` (the controllers follow it until
 /// then), predicted from the arm `measured` at plant time `measured_at`
 /// ([`predicted_state`]); or `measured` when no plan covers `t_s`. `weights` and `motor_limit` are the
 /// optimizer's (a swing preset's); the motor stays within `settings.lead_in_motor_limit`.
 pub fn stop_task(
-    running: Option<(&PlannedTrajectory, Option<SwingParams>)>,
+    plans: &[(&PlannedTrajectory, Option<SwingParams>)],
     t_s: f64,
     (measured, measured_at): (State, f64),
     dynamics: &HybridDynamics,
@@ -199,19 +230,22 @@ pub fn stop_task(
     motor_limit: f64,
     settings: &PhaseSettings,
 ) -> Option<TaskSpec> {
-    let (kind, x0) = match running {
+    // The plan in force at t_s: the last one sent that has started by then.
+    let running = plans.iter().rev().find(|(p, _)| p.start <= t_s + 1e-9);
+    let all: Vec<&PlannedTrajectory> = plans.iter().map(|(p, _)| *p).collect();
+    let x0 = predicted_state(&all, t_s, measured, measured_at, dynamics);
+    let kind = match running {
         Some((plan, swing)) => {
             let k = ((t_s - plan.start) / plan.dt + 1e-6).floor().max(0.0) as usize;
             let executing = Executing {
-                swing,
+                swing: *swing,
                 span: plan.span,
                 n: plan.len(),
                 dt: plan.dt,
             };
-            let x0 = predicted_state(plan, t_s, measured, measured_at, dynamics);
-            (stop_kind(Some(&executing), k, settings), x0)
+            stop_kind(Some(&executing), k, settings)
         }
-        None => (StopKind::ComeToRest, measured),
+        None => StopKind::ComeToRest,
     };
     let fade = match kind {
         StopKind::Finish => return None,
@@ -285,22 +319,51 @@ mod tests {
         assert_eq!(stop_kind(Some(&e), 100, &s), StopKind::ComeToRest);
         // Already in the controlled end: left to finish.
         assert_eq!(stop_kind(Some(&e), 3500, &s), StopKind::Finish);
-        // After the plan, or a swing-up, or nothing: brake and lower.
-        assert_eq!(stop_kind(Some(&e), 4600, &s), StopKind::ComeToRest);
-        let up = Executing { swing: None, ..e };
+        // After a plan that ended at rest: nothing to do.
+        assert_eq!(stop_kind(Some(&e), 4600, &s), StopKind::Finish);
+        // A swing-up (no end of its own), during it or held up after it, or nothing: brake
+        // and lower.
+        let up = Executing {
+            swing: None,
+            span: PhaseSpan::task_only(4500),
+            ..e
+        };
         assert_eq!(stop_kind(Some(&up), 1000, &s), StopKind::ComeToRest);
+        assert_eq!(stop_kind(Some(&up), 4600, &s), StopKind::ComeToRest);
         assert_eq!(stop_kind(None, 0, &s), StopKind::ComeToRest);
+    }
+
+    #[test]
+    fn a_fast_arm_brakes_harder_to_stop_within_the_band() {
+        let s = PhaseSettings::default();
+        // The swing-up's last swing at the bottom: 9.4 rad/s would travel 8 rad at 8 rad/s^2.
+        for from in [(0.1, 9.4), (-0.1, -9.4), (3.3, 2.0)] {
+            let r = stop_reference(&StopKind::ComeToRest, &s, from, DT).unwrap();
+            let (lo, hi) = STOP_BAND;
+            let (min, max) = r
+                .reference
+                .iter()
+                .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
+            // Beyond the band already (3.3 > pi): stopped within MIN_BRAKE.
+            let slack = 0.5 * from.1.abs() * MIN_BRAKE + 1e-9;
+            assert!(
+                min >= lo.min(from.0) - slack && max <= hi.max(from.0) + slack,
+                "{from:?}: the stop left the band: [{min}, {max}]"
+            );
+            assert_eq!(*r.reference.last().unwrap(), (0.0, 0.0));
+        }
     }
 
     #[test]
     fn coming_to_rest_brakes_without_overshoot_then_lowers() {
         let s = PhaseSettings::default();
-        let from = (2.5, 3.0);
+        // Within the band: braked at stop_decel.
+        let from = (1.5, 3.0);
         let r = stop_reference(&StopKind::ComeToRest, &s, from, DT).unwrap();
         assert_eq!(r.reference[0], from);
         // The brake lasts whole steps.
         let brake = ((1.5 * 3.0 / s.stop_decel).max(0.5) / DT).round() * DT;
-        let stop_at = 2.5 + 0.5 * 3.0 * brake;
+        let stop_at = 1.5 + 0.5 * 3.0 * brake;
         let peak = r.reference.iter().map(|p| p.0).fold(f64::MIN, f64::max);
         assert!(peak <= stop_at + 1e-6, "overshoot: {peak} > {stop_at}");
         // The rate never changes sign in the brake, and the deceleration stays within the limit.

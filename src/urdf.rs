@@ -41,8 +41,8 @@ pub fn arm_urdf(model: &ModelParams, limits: &JointLimits) -> Result<String, Str
     }
     // A thin rod from the joint to twice the centre of mass, for the eye only.
     let rod = 2.0 * a.length;
-    // Small inertias about the rod's own axis and the other transverse one, so that the
-    // tensor is valid; the dynamics use only i_yy.
+    // A rod: the same inertia about both transverse axes (x, and y, the joint's), a small
+    // one about its own (z), so that the tensor is valid; the dynamics use only i_yy.
     let i_small = (i_com * 1e-3).max(1e-6);
     Ok(format!(
         r#"<?xml version="1.0"?>

@@ -68,7 +68,7 @@ fn cancel(preset: &str, frequency: Option<f64>, at: impl Fn(&Plan) -> f64) -> St
     let base = Preset::builtin("paper-deg").unwrap();
     let base_spec = base.to_spec(&Overrides::default()).unwrap();
     let stop_spec = stop_task(
-        Some((&exec, swing)),
+        &[(&exec, swing)],
         t_s,
         (measured, seen.t),
         &pe_hybrid::model::HybridDynamics::new(&model),
@@ -95,7 +95,16 @@ fn cancel(preset: &str, frequency: Option<f64>, at: impl Fn(&Plan) -> f64) -> St
 
 /// Checks the arm after the stop's plan took over: on its reference, never speeding up,
 /// within the gentle motor limit, and at rest hanging at its end.
-fn check_brought_to_rest(s: &Stopped, what: &str) {
+/// `on`: what the arm's angle is held to, the end's reference or (where the reference asks
+/// more than the gentle motor limit gives, a hard brake) the end's plan, which the
+/// controllers follow.
+#[derive(PartialEq)]
+enum HeldTo {
+    Reference,
+    Plan,
+}
+
+fn check_brought_to_rest(s: &Stopped, what: &str, on: HeldTo, within: f64) {
     let dt = s.stop.dt;
     let k_s = (s.t_s / dt).round() as usize;
     let n = s.stop.solution.controls.len();
@@ -107,7 +116,12 @@ fn check_brought_to_rest(s: &Stopped, what: &str) {
     for k in 0..n {
         let x = &s.run[k_s + k];
         let r = s.stop.reference[k];
-        max_err = max_err.max((x.theta - r.0).abs());
+        let target = if on == HeldTo::Plan {
+            s.stop.solution.states[k][0]
+        } else {
+            r.0
+        };
+        max_err = max_err.max((x.theta - target).abs());
         max_speed = max_speed.max(x.theta_dot.abs());
         ref_speed = ref_speed.max(r.1.abs());
         max_motor = max_motor.max(x.motor_torque.abs());
@@ -121,16 +135,22 @@ fn check_brought_to_rest(s: &Stopped, what: &str) {
         start.theta_dot - x0[1]
     );
     eprintln!(
-        "{what}: stop plan {:.1} s, max |theta - ref| {max_err:.4} rad, max speed {max_speed:.3} rad/s (at the splice {:.3}, the reference's max {ref_speed:.3}), \
+        "{what}: stop plan {:.1} s, max |theta - {}| {max_err:.4} rad, max speed {max_speed:.3} rad/s (at the splice {:.3}, the reference's max {ref_speed:.3}), \
          max |tau_m| {max_motor:.1} N m, end theta {:.4} rate {:.4}",
         n as f64 * dt,
+        if on == HeldTo::Plan { "plan" } else { "ref" },
         s.run[k_s].theta_dot.abs(),
         last.theta,
         last.theta_dot
     );
     assert!(
-        max_err < 0.1,
-        "{what}: {max_err} rad off the stop's reference"
+        max_err < within,
+        "{what}: {max_err} rad off the stop's {}",
+        if on == HeldTo::Plan {
+            "plan"
+        } else {
+            "reference"
+        }
     );
     let allowed = s.run[k_s].theta_dot.abs().max(ref_speed) + 0.5;
     assert!(
@@ -154,7 +174,12 @@ fn a_swing_canceled_in_its_task_fades_out_and_is_lowered_to_rest() {
             * p.dt
     });
     assert!(matches!(s.stop.spec.kind, TaskKind::Stop { fade: Some(_) }));
-    check_brought_to_rest(&s, "2 Hz swing canceled in its task");
+    check_brought_to_rest(
+        &s,
+        "2 Hz swing canceled in its task",
+        HeldTo::Reference,
+        0.1,
+    );
 }
 
 #[test]
@@ -163,5 +188,44 @@ fn a_swing_up_stopped_on_its_way_up_brakes_and_is_lowered_to_rest() {
         0.6 * p.solution.controls.len() as f64 * p.dt
     });
     assert!(matches!(s.stop.spec.kind, TaskKind::Stop { fade: None }));
-    check_brought_to_rest(&s, "swing-up stopped at 60 %");
+    check_brought_to_rest(&s, "swing-up stopped at 60 %", HeldTo::Reference, 0.1);
+}
+
+#[test]
+fn a_swing_up_stopped_at_its_fastest_stops_within_the_band_and_is_lowered_to_rest() {
+    // The takeover at the fastest step of the swing-up's second half (its last swing through
+    // the bottom): braking at stop_decel would carry it over the top.
+    let s = cancel("paper-swing-up", None, |p| {
+        let n = p.solution.controls.len();
+        let k = (n / 2..n)
+            .max_by(|&a, &b| {
+                let (va, vb) = (p.solution.states[a][1].abs(), p.solution.states[b][1].abs());
+                va.total_cmp(&vb)
+            })
+            .unwrap();
+        k as f64 * p.dt - LEAD
+    });
+    let top = s
+        .run
+        .iter()
+        .filter(|x| x.t >= s.t_s)
+        .map(|x| x.theta)
+        .fold(f64::MIN, f64::max);
+    let (lo, hi) = pe_hybrid::stopping::STOP_BAND;
+    let low = s
+        .run
+        .iter()
+        .filter(|x| x.t >= s.t_s)
+        .map(|x| x.theta)
+        .fold(f64::MAX, f64::min);
+    eprintln!("swing-up stopped at its fastest: the arm stayed in [{low:.3}, {top:.3}] rad");
+    assert!(
+        top <= hi + 0.1 && low >= lo - 0.1,
+        "left the band: [{low}, {top}]"
+    );
+    // Stopping within the band from 7 rad/s is a hard brake at the gentle 30 N m: the arm
+    // falls 0.16 rad behind the end's plan while the motor saturates (measured), then
+    // catches up and comes to rest. Held to the plan within 0.25 rad; that it is not dropped
+    // is the speed and rest checks.
+    check_brought_to_rest(&s, "swing-up stopped at its fastest", HeldTo::Plan, 0.25);
 }

@@ -180,7 +180,7 @@ fn lockstep_swing_tracks_and_swing_up_is_held_at_the_top() {
 #[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
 fn pe_request_cancels_a_swing_and_the_planner_brings_the_arm_to_rest() {
     let _suite = Suite::start(
-        37,
+        43,
         true,
         &[
             "plant_bridge",
@@ -190,7 +190,7 @@ fn pe_request_cancels_a_swing_and_the_planner_brings_the_arm_to_rest() {
         ],
     );
     // Canceled 4 s into the plan: in the 2 Hz swing's task (its lead-in is about 2.3 s).
-    let r = request(37, &["swing", "--freq", "2", "--cancel-after", "4"]);
+    let r = request(43, &["swing", "--freq", "2", "--cancel-after", "4"]);
     assert_eq!(r["end_reason"], "canceled", "{r}");
     assert_eq!(r["success"], true, "a cancel asked for is a success: {r}");
     let stop = r["stop_plan_id"].as_u64().unwrap();
@@ -207,7 +207,7 @@ fn pe_request_cancels_a_swing_and_the_planner_brings_the_arm_to_rest() {
     assert!((300..600).contains(&samples), "{r}");
     assert!(r["rms_error"].as_f64().unwrap() < 0.05, "{r}");
     // Another request after it is served as usual (the planner is idle again).
-    let r = request(37, &["swing", "--freq", "2", "--duration", "1"]);
+    let r = request(43, &["swing", "--freq", "2", "--duration", "1"]);
     assert_eq!(r["end_reason"], "completed", "{r}");
 }
 

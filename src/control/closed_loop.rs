@@ -66,7 +66,7 @@ pub fn run_plans<P: Plant>(
             follower.offer(plans[offered].1.clone());
             offered += 1;
         }
-        if let Switch::To(_) = follower.advance(m.time) {
+        if follower.advance(m.time) != Switch::None {
             pam.reset();
         }
         let step = follower.current().and_then(|p| p.step_at(m.time));

@@ -5,11 +5,12 @@
 
 use super::PlannedTrajectory;
 
-/// The plan being followed, and the one that replaces it at its start.
+/// The plan being followed, and the ones that replace it, each at its start.
 #[derive(Debug, Clone, Default)]
 pub struct PlanFollower {
     current: Option<PlannedTrajectory>,
-    pending: Option<PlannedTrajectory>,
+    /// Waiting for their starts, in start order.
+    pending: Vec<PlannedTrajectory>,
 }
 
 /// What [`PlanFollower::advance`] did at a time.
@@ -19,7 +20,8 @@ pub enum Switch {
     None,
     /// The pending plan with this id took over.
     To(u64),
-    /// The plan with this id ended and nothing follows.
+    /// The plan with this id ended; the next pending one (if any) is current from now,
+    /// without a step until its start.
     Finished(u64),
 }
 
@@ -29,30 +31,32 @@ impl PlanFollower {
     }
 
     /// A new plan. With nothing running it is followed from now (it has no step before its
-    /// start); otherwise it waits for its start, replacing any plan that waited before it.
-    /// Returns whether it waits.
+    /// start); otherwise it waits for its start. A plan sent later replaces the waiting ones
+    /// that start at or after it (they were planned from a state it changes), not the ones
+    /// that start before it. Returns whether it waits.
     pub fn offer(&mut self, plan: PlannedTrajectory) -> bool {
         if self.current.is_none() {
             self.current = Some(plan);
-            false
-        } else {
-            self.pending = Some(plan);
-            true
+            return false;
         }
+        self.pending.retain(|p| p.start < plan.start);
+        self.pending.push(plan);
+        true
     }
 
-    /// At plant time `t`: the pending plan takes over once its start has come, and a plan
-    /// that has finished is dropped.
+    /// At plant time `t`: the last pending plan whose start has come takes over (the ones
+    /// before it never run), and a plan that has finished is dropped.
     pub fn advance(&mut self, t: f64) -> Switch {
-        if self.pending.as_ref().is_some_and(|p| t >= p.start) {
-            self.current = self.pending.take();
+        if let Some(i) = self.pending.iter().rposition(|p| t >= p.start) {
+            let next = self.pending.drain(..=i).next_back();
+            self.current = next;
             return Switch::To(self.current.as_ref().map_or(0, |p| p.plan_id));
         }
         if self.current.as_ref().is_some_and(|p| p.finished(t)) {
             let id = self.current.take().map_or(0, |p| p.plan_id);
-            // A pending plan whose start has not come waits with nothing to follow: from now
-            // it is the one (without a step until its start), as if offered now.
-            self.current = self.pending.take();
+            if !self.pending.is_empty() {
+                self.current = Some(self.pending.remove(0));
+            }
             return Switch::Finished(id);
         }
         Switch::None
@@ -63,15 +67,24 @@ impl PlanFollower {
         self.current.as_ref()
     }
 
-    /// The plan waiting for its start.
+    /// The next plan waiting for its start.
     pub fn pending(&self) -> Option<&PlannedTrajectory> {
-        self.pending.as_ref()
+        self.pending.first()
     }
 
-    /// Forgets both.
+    /// Drops the plan being followed (one that ended before it was seen); the next pending
+    /// one, if any, is current from now.
+    pub fn drop_current(&mut self) {
+        self.current = None;
+        if !self.pending.is_empty() {
+            self.current = Some(self.pending.remove(0));
+        }
+    }
+
+    /// Forgets all of them.
     pub fn clear(&mut self) {
         self.current = None;
-        self.pending = None;
+        self.pending.clear();
     }
 }
 
@@ -106,6 +119,31 @@ mod tests {
         assert_eq!(f.current().unwrap().plan_id, 2);
         assert_eq!(f.advance(1.7), Switch::Finished(2));
         assert!(f.current().is_none());
+    }
+
+    #[test]
+    fn a_later_plan_starting_later_waits_behind_an_earlier_one() {
+        let mut f = PlanFollower::new();
+        f.offer(plan(1, 0.0, 1000));
+        // A cancel's end at 1.0, then a preempting goal's plan at 2.0: both run, in turn.
+        f.offer(plan(2, 1.0, 1000));
+        f.offer(plan(3, 2.0, 1000));
+        assert_eq!(f.advance(0.5), Switch::None);
+        assert_eq!(f.advance(1.0), Switch::To(2));
+        assert_eq!(f.advance(2.0), Switch::To(3));
+        // Both due at once (a late joint state): the last due one takes over.
+        let mut f = PlanFollower::new();
+        f.offer(plan(1, 0.0, 1000));
+        f.offer(plan(2, 1.0, 1000));
+        f.offer(plan(3, 2.0, 1000));
+        assert_eq!(f.advance(2.5), Switch::To(3));
+        assert!(f.pending().is_none());
+        // A plan that ended before it was seen is dropped; the waiting one stays.
+        let mut f = PlanFollower::new();
+        f.offer(plan(1, 0.0, 10));
+        f.offer(plan(2, 5.0, 10));
+        f.drop_current();
+        assert_eq!(f.current().unwrap().plan_id, 2);
     }
 
     #[test]

@@ -114,11 +114,12 @@ def main():
         mshare = get_package_share_directory("pe_hybrid_msgs")
         for f in a.interfaces.split():
             base = os.path.splitext(f)[0]
-            for ext in (".msg" if f.endswith(".msg") else ".srv", ".idl", ".json"):
+            for ext in (os.path.splitext(f)[1], ".idl", ".json"):
                 if not os.path.isfile(os.path.join(mshare, base + ext)):
                     why.append(f"missing {base + ext}")
         import pe_hybrid_msgs.msg  # noqa: F401  the generated Python module, built by rosidl
         import pe_hybrid_msgs.srv  # noqa: F401
+        import pe_hybrid_msgs.action  # noqa: F401
     except (PackageNotFoundError, ImportError) as e:
         why.append(f"{type(e).__name__}: {e}")
     report("interfaces", "; ".join(why), f"{len(a.interfaces.split())} interface files")

@@ -39,7 +39,7 @@ from pe_hybrid_msgs.msg import HybridTrajectory
 from pe_hybrid_msgs.srv import PlanTrajectory
 
 # Per node: a run-time parameter to set (name, new value from old) and a read-only one to be
-# refused. The planner has no run-time parameter: every set is refused, which is checked.
+# refused. The planner's run-time parameter (busy_goal) is set in rclpy_action_peer.py.
 PARAM_CASES = {
     "plant_bridge": (("lockstep_timeout", lambda v: v + 0.25), "model.arm.mass"),
     "pam_converter": (("stale_periods", lambda v: v + 1), "model.arm.inertia"),

@@ -80,7 +80,8 @@ import json, sys
 m = json.load(sys.stdin)
 print(" ".join(sorted(t["name"] for p in m["packages"] if p["name"] == "pe_hybrid_nodes"
                       for t in p["targets"] if "bin" in t["kind"])))')
-ifaces=$(cd "$ROOT/msgs" && ls msg/*.msg srv/*.srv | tr '\n' ' ')
+[ -n "$exes" ] || { report executables_listed "cargo metadata listed no executable of pe_hybrid_nodes"; finish; }
+ifaces=$(cd "$ROOT/msgs" && ls msg/*.msg srv/*.srv action/*.action | tr '\n' ' ')
 check() { python3 "$HERE/check_install.py" --executables "$exes" --interfaces "$ifaces" 2>&1; }
 count "$(check)"
 

@@ -354,9 +354,20 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
         tokio::select! {
             _ = tokio::time::sleep_until(deadline) => return Err(timeout("the goal's trajectory")),
             r = &mut result_fut => {
+                // Over before its plan was seen here (a short plan in lockstep): the result
+                // is all there is.
                 let (_, result) = r.map_err(|e| NodeError::Runtime(format!("result: {e:?}")))?;
+                out.success = result.success;
+                out.executed = result.plan_id != 0;
+                out.plan_id = result.plan_id;
+                out.stop_plan_id = result.stop_plan_id;
+                out.cost = result.cost;
+                out.iterations = result.iterations;
+                out.solve_time = result.solve_time;
+                out.n_steps = result.n_steps;
                 out.message = result.message.clone();
                 out.end_reason = result.end_reason.clone();
+                out.result_message = result.message;
                 return Ok(out);
             }
             Some(Ok(f)) = feedback.next(), if plan_id == 0 => plan_id = f.plan_id,
@@ -414,9 +425,11 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
                 let (Some(&theta), Some(&theta_dot)) = (m.position.first(), m.velocity.first()) else { continue };
                 if cancel_at.is_some_and(|c| t >= c) && !canceled {
                     canceled = true;
-                    match action.async_cancel_goal(goal_id, ros2_client::builtin_interfaces::Time::ZERO).await {
-                        Ok(r) => eprintln!("pe_request: cancel at t = {t:.3} s: {:?}", r.return_code),
-                        Err(e) => eprintln!("pe_request: cancel at t = {t:.3} s failed: {e:?}"),
+                    let cancel = action.async_cancel_goal(goal_id, ros2_client::builtin_interfaces::Time::ZERO);
+                    match tokio::time::timeout_at(deadline, cancel).await {
+                        Ok(Ok(r)) => eprintln!("pe_request: cancel at t = {t:.3} s: {:?}", r.return_code),
+                        Ok(Err(e)) => eprintln!("pe_request: cancel at t = {t:.3} s failed: {e:?}"),
+                        Err(_) => return Err(timeout("the answer to the cancel")),
                     }
                 }
                 if !canceled {

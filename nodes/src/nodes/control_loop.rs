@@ -254,7 +254,8 @@ pub async fn run<L: ControlLaw>(
                 }
                 if std::mem::take(&mut plan_unchecked) && follower.current().is_some_and(|p| t >= p.end()) {
                     log.info(&format!("plan {} ended before this node saw the arm: not followed", follower.current().map_or(0, |p| p.plan_id)));
-                    follower.clear();
+                    follower.drop_current();
+                    if let Some(p) = follower.current() { law.new_plan(p); }
                 }
                 // A plan that has ended is dropped; a waiting one takes over at its start.
                 match follower.advance(t) {

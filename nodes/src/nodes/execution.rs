@@ -117,10 +117,19 @@ impl Execution {
                 ..Default::default()
             };
         };
-        let plan = self.last_plan();
+        // Until the cut the goal's plan is followed, after it the end's.
         let stopping = self.ending.as_ref().is_some_and(|e| t >= e.at);
+        let plan = if stopping {
+            self.last_plan()
+        } else {
+            &self.plan
+        };
         let (phase, theta_ref, progress) = match plan.step_at(t) {
-            _ if self.over(t) => ("done", plan.states.last().map_or(theta, |x| x[0]), 1.0),
+            _ if self.over(t) => (
+                "done",
+                self.last_plan().states.last().map_or(theta, |x| x[0]),
+                1.0,
+            ),
             None => ("lead_in", theta, 0.0),
             Some(s) => {
                 let name = if stopping {

@@ -98,9 +98,10 @@ async fn solve_off(
         .map_err(|e| format!("solver task failed: {e}"))?
 }
 
-/// Solves the controlled end of `running` from `t_s` (`None`: it is ending at rest by itself).
+/// Solves the controlled end of what `sent` runs at `t_s` (`None`: it is ending at rest by
+/// itself).
 async fn solve_stop(
-    running: Option<&Running>,
+    sent: &[Running],
     t_s: f64,
     arm: &ArmState,
     params: &PlannerParams,
@@ -111,7 +112,7 @@ async fn solve_stop(
         .map_err(|e| e.to_string())?;
     let measured = State::new(arm.theta, arm.theta_dot, arm.pam_torque.max(0.0));
     let Some(spec) = stop_task(
-        running.map(|r| (&r.plan, r.swing)),
+        &sent.iter().map(|r| (&r.plan, r.swing)).collect::<Vec<_>>(),
         t_s,
         (measured, arm.stamp),
         &pe_hybrid::model::HybridDynamics::new(&params.model),
@@ -169,7 +170,9 @@ struct Planner {
     last_pam: f64,
     mismatch: Option<String>,
     suite_seen: bool,
-    running: Option<Running>,
+    /// The executed plans sent that may still be in force, in the order sent (a new one
+    /// takes over at its start: until then the one before it runs).
+    sent: Vec<Running>,
     goal: Option<(ExecutingGoalHandle<ExecuteTaskGoal>, Execution)>,
 }
 
@@ -213,20 +216,41 @@ impl Planner {
         self.arm.map_or(0.0, |a| a.stamp) + params.execute_lead
     }
 
-    /// Where the arm will be at `t_s`: on the running plan (predicted), or as measured.
+    /// Where the arm will be at `t_s`: predicted along the plans in force, or as measured.
     fn state_at(&self, t_s: f64) -> Option<State> {
         let a = self.arm?;
         let measured = State::new(a.theta, a.theta_dot, a.pam_torque.max(0.0));
-        Some(match &self.running {
-            Some(r) => predicted_state(
-                &r.plan,
-                t_s,
-                measured,
-                a.stamp,
-                &pe_hybrid::model::HybridDynamics::new(&self.rn.params().model),
-            ),
-            None => measured,
-        })
+        let plans: Vec<&PlannedTrajectory> = self.sent.iter().map(|r| &r.plan).collect();
+        Some(predicted_state(
+            &plans,
+            t_s,
+            measured,
+            a.stamp,
+            &pe_hybrid::model::HybridDynamics::new(&self.rn.params().model),
+        ))
+    }
+
+    /// Whether a sent plan is in force at `t` (has a step there).
+    fn in_force(&self, t: f64) -> bool {
+        self.sent
+            .iter()
+            .rev()
+            .find(|r| r.plan.start <= t + 1e-9)
+            .is_some_and(|r| r.plan.step_at(t).is_some())
+    }
+
+    /// Remembers a plan just sent; forgets those that can no longer be in force.
+    fn remember(&mut self, plan: PlannedTrajectory, swing: Option<(f64, f64, f64)>) {
+        let now = self.arm.map_or(0.0, |a| a.stamp);
+        // Keep the newest plan that has started (it is in force), and every later one.
+        let started = self.sent.iter().rposition(|r| r.plan.start <= now);
+        if let Some(i) = started {
+            self.sent.drain(..i);
+        }
+        self.sent.push(Running { plan, swing });
+        if self.sent.len() > 4 {
+            self.sent.remove(0);
+        }
     }
 
     /// Takes the joint states that came while the loop was busy (a solve): in lockstep the
@@ -242,6 +266,7 @@ impl Planner {
                 let t = to_seconds(&m.header.stamp);
                 if t >= a.stamp && theta.is_finite() && rate.is_finite() {
                     (a.stamp, a.theta, a.theta_dot) = (t, theta, rate);
+                    a.received = Instant::now();
                 }
             }
         }
@@ -260,10 +285,7 @@ impl Planner {
         S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
     {
         let t_guess = self.takeover_time(params);
-        let splice = self
-            .running
-            .as_ref()
-            .is_some_and(|r| r.plan.step_at(t_guess).is_some());
+        let splice = self.in_force(t_guess);
         let x0 = self.state_at(t_guess);
         let swing = swing_of(&request);
         let solved = solve_off(request, x0, params).await?;
@@ -279,11 +301,11 @@ impl Planner {
         msg.header = Header::at(to_time(t_s));
         let plan = planned_trajectory(&msg)?.ok_or("the plan has no start")?;
         self.out.publish(msg).await?;
+        if splice {
+            self.catch_up(js);
+        }
         self.warn_if_late(id, t_s);
-        self.running = Some(Running {
-            plan: plan.clone(),
-            swing,
-        });
+        self.remember(plan.clone(), swing);
         Ok((solved, plan))
     }
 
@@ -302,22 +324,26 @@ impl Planner {
     }
 
     /// Ends whatever runs through a controlled end, for `reason`; the message says what.
-    async fn stop(
+    async fn stop<S, X, E>(
         &mut self,
         reason: &'static str,
         params: &PlannerParams,
-    ) -> Result<String, String> {
+        js: &mut S,
+    ) -> Result<String, String>
+    where
+        S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
+    {
         let arm = self.arm.ok_or("no joint state from the arm yet")?;
         let t_s = self.takeover_time(params);
         let still = arm.theta.abs() < 0.05 && arm.theta_dot.abs() < 0.05;
         let active = self
-            .running
-            .as_ref()
-            .is_some_and(|r| !r.plan.finished(arm.stamp) || r.plan.span.hold_at_end);
+            .sent
+            .iter()
+            .any(|r| !r.plan.finished(arm.stamp) || r.plan.span.hold_at_end);
         if !active && still && self.goal.is_none() {
             return Ok("nothing to stop: the arm hangs at rest".into());
         }
-        let stop = solve_stop(self.running.as_ref(), t_s, &arm, params).await?;
+        let stop = solve_stop(&self.sent, t_s, &arm, params).await?;
         let what = match stop {
             None => {
                 if let Some((_, e)) = self.goal.as_mut() {
@@ -331,11 +357,12 @@ impl Planner {
                 let plan = planned_trajectory(&msg)?.ok_or("the stop has no start")?;
                 let secs = plan.len() as f64 * plan.dt;
                 self.out.publish(msg).await?;
+                self.catch_up(js);
                 self.warn_if_late(id, t_s);
                 if let Some((_, e)) = self.goal.as_mut() {
                     e.cut(reason, t_s, Some(plan.clone()));
                 }
-                self.running = Some(Running { plan, swing: None });
+                self.remember(plan, None);
                 format!(
                     "plan {id} brings the arm to rest from t = {t_s:.3} s ({secs:.1} s, solved in {solve_ms:.1} ms)"
                 )
@@ -501,10 +528,12 @@ impl Planner {
             Some(end_reason::CANCELED) => GoalEndStatus::Canceled,
             Some(_) => GoalEndStatus::Aborted,
         };
-        let _ = self
-            .server
-            .publish_feedback(h.clone(), e.feedback())
-            .now_or_never();
+        if e.ending() != Some(end_reason::CANCELED) {
+            let _ = self
+                .server
+                .publish_feedback(h.clone(), e.feedback())
+                .now_or_never();
+        }
         let r = e.result();
         self.log.info(&format!(
             "goal {:?} over ({}): RMS {:.4} rad over {} samples, PAM share {:.3}",
@@ -591,7 +620,7 @@ pub async fn run() -> Result<(), NodeError> {
         last_pam: 0.0,
         mismatch: None,
         suite_seen: false,
-        running: None,
+        sent: Vec::new(),
         goal: None,
     };
     p.diag.report(DiagnosticStatus::OK, "ready", &[], 0.0);
@@ -650,9 +679,26 @@ pub async fn run() -> Result<(), NodeError> {
                 }
             }
             _ = feedback.tick() => {
-                if let Some((h, e)) = &p.goal {
-                    if let Err(err) = server.publish_feedback(h.clone(), e.feedback()).await {
-                        p.log.debug(&format!("feedback not published: {err:?}"));
+                // Generous: a long solve keeps the loop from reading joint states meanwhile.
+                let patience = (5.0 * p.rn.params().state_timeout).max(5.0);
+                let lost = p.arm.is_none_or(|a| a.received.elapsed().as_secs_f64() > patience);
+                if lost && p.goal.is_some() {
+                    // No joint states: the controllers go safe by themselves; the goal ends.
+                    let (h, e) = p.goal.take().expect("checked");
+                    let why = format!("no joint state for {patience:.1} s: the arm's state is unknown (the controllers went safe)");
+                    p.log.error(&format!("goal {:?} aborted: {why}", h.goal_id()));
+                    let mut r = e.result();
+                    r.success = false;
+                    r.end_reason = end_reason::ABORTED.into();
+                    r.message = format!("{}; {why}", r.message);
+                    send_result(&server, h, GoalEndStatus::Aborted, r, p.log.clone());
+                } else if let Some((h, e)) = &p.goal {
+                    // ros2-client publishes feedback only for goals that are executing, not
+                    // for one being canceled.
+                    if e.ending() != Some(end_reason::CANCELED) {
+                        if let Err(err) = server.publish_feedback(h.clone(), e.feedback()).await {
+                            p.log.debug(&format!("feedback not published: {err:?}"));
+                        }
                     }
                 }
             }
@@ -680,16 +726,35 @@ pub async fn run() -> Result<(), NodeError> {
                     continue;
                 }
                 let request = interpret(&goal_request(&goal), &params).expect("checked above");
-                let Ok(accepted) = server.accept_goal(handle).await else { continue };
-                let Ok(executing) = server.start_executing_goal(accepted).await else { continue };
-                if let Some((old, mut e)) = p.goal.take() {
-                    // Preempted: the new goal's plan takes over from where the arm will be.
-                    let t_s = p.takeover_time(&params);
-                    e.cut(end_reason::PREEMPTED, t_s, None);
-                    p.log.info(&format!("goal {:?} preempted by goal {gid:?}", old.goal_id()));
-                    send_result(&server, old, GoalEndStatus::Aborted, e.result(), p.log.clone());
-                }
+                let accepted = match server.accept_goal(handle).await {
+                    Ok(a) => a,
+                    Err(e) => { p.log.error(&format!("goal {gid:?}: could not accept it: {e:?}")); continue; }
+                };
+                let executing = match server.start_executing_goal(accepted).await {
+                    Ok(x) => x,
+                    Err(e) => { p.log.error(&format!("goal {gid:?}: could not start it: {e:?}")); continue; }
+                };
+                // A preempted goal ends once the new goal's plan is out, from its start; if
+                // the new one fails, the old one goes on.
+                let old = p.goal.take();
                 p.start_goal(executing, request, &params, &mut js).await;
+                match (old, p.goal.as_ref().map(|(_, e)| e.plan.start)) {
+                    (Some((h, mut e)), Some(t_s)) => {
+                        let status = match e.ending() {
+                            // Already ending (canceled, stopped): it keeps its reason.
+                            Some(end_reason::CANCELED) => GoalEndStatus::Canceled,
+                            Some(_) => GoalEndStatus::Aborted,
+                            None => {
+                                e.cut(end_reason::PREEMPTED, t_s, None);
+                                GoalEndStatus::Aborted
+                            }
+                        };
+                        p.log.info(&format!("goal {:?} preempted by goal {gid:?}", h.goal_id()));
+                        send_result(&server, h, status, e.result(), p.log.clone());
+                    }
+                    (Some(old), None) => p.goal = Some(old),
+                    (None, _) => {}
+                }
             }
             r = server.receive_cancel_request() => {
                 let Ok(cancel) = r else { continue };
@@ -700,8 +765,14 @@ pub async fn run() -> Result<(), NodeError> {
                 }
                 if mine.is_some() && p.goal.as_ref().is_some_and(|(_, e)| e.ending().is_none()) {
                     let params = p.rn.params();
-                    if let Err(e) = p.stop(end_reason::CANCELED, &params).await {
-                        p.log.error(&format!("cancel: no controlled end: {e}"));
+                    if let Err(e) = p.stop(end_reason::CANCELED, &params, &mut js).await {
+                        // The cancel was accepted: the goal ends canceled, its plan running on
+                        // to its own end.
+                        p.log.error(&format!("cancel: no controlled end ({e}); the plan runs on to its end"));
+                        let t = p.arm.map_or(0.0, |a| a.stamp);
+                        if let Some((_, x)) = p.goal.as_mut() {
+                            x.cut(end_reason::CANCELED, t, None);
+                        }
                     }
                 }
             }
@@ -711,7 +782,7 @@ pub async fn run() -> Result<(), NodeError> {
                 let already = p.goal.as_ref().and_then(|(_, e)| e.ending());
                 let reply = match already {
                     Some(reason) => TriggerResponse { success: true, message: format!("already ending ({reason})") },
-                    None => match p.stop(end_reason::STOPPED, &params).await {
+                    None => match p.stop(end_reason::STOPPED, &params, &mut js).await {
                         Ok(m) => TriggerResponse { success: true, message: m },
                         Err(e) => TriggerResponse { success: false, message: e },
                     },

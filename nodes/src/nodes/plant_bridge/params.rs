@@ -146,16 +146,16 @@ impl Default for PlantBridgeParams {
 
 impl NodeParams for PlantBridgeParams {
     fn validate(&self) -> Result<(), String> {
-        if !(self.tf_rate.is_finite() && self.tf_rate >= 0.0 && self.tf_rate <= self.rate) {
-            return Err(format!(
-                "parameter `tf_rate` = {} is out of range: must be in [0, rate = {}] Hz",
-                self.tf_rate, self.rate
-            ));
-        }
         if !(self.rate.is_finite() && self.rate >= 1.0 && self.rate <= 5000.0) {
             return Err(format!(
                 "parameter `rate` = {} is out of range: must be in [1, 5000] Hz",
                 self.rate
+            ));
+        }
+        if !(self.tf_rate.is_finite() && self.tf_rate >= 0.0 && self.tf_rate <= self.rate) {
+            return Err(format!(
+                "parameter `tf_rate` = {} is out of range: must be in [0, rate = {}] Hz",
+                self.tf_rate, self.rate
             ));
         }
         if (self.rate * self.model.dt - 1.0).abs() > 1e-6 {
