@@ -46,6 +46,7 @@ shopt -s nullglob
 stamp=$(cat "$list" third_party/patches/*/*.patch <(for l in "${crates[@]}"; do read -r n _ <<<"$l"; locked_version "$n"; done) | sha256sum | cut -d' ' -f1)
 if [ "${1:-}" != "--force" ] && [ -f "$out/.stamp" ] && [ "$(cat "$out/.stamp")" = "$stamp" ] \
   && [ -f .cargo/config.toml ]; then
+  touch "$out/COLCON_IGNORE"
   exit 0
 fi
 
@@ -108,6 +109,9 @@ for line in "${crates[@]}"; do
   config+=$'\n'"$name = { path = \"$out/$name-$version\" }"
 done
 echo "$stamp" >"$new/.stamp"
+# colcon must not take the crates' own test packages (rustdds ships a CMake one) for
+# packages of a workspace that holds this checkout.
+touch "$new/COLCON_IGNORE"
 rm -rf "$out"
 mv "$new" "$out"
 mkdir -p .cargo
