@@ -28,6 +28,20 @@ pub enum TaskKind {
     Stop { fade: Option<SwingFade> },
 }
 
+impl TaskKind {
+    /// A swing's `(frequency, amplitude, offset)`; `None` for the other tasks.
+    pub fn swing(&self) -> Option<crate::stopping::SwingParams> {
+        match *self {
+            TaskKind::Swing {
+                frequency,
+                amplitude,
+                offset,
+            } => Some((frequency, amplitude, offset)),
+            _ => None,
+        }
+    }
+}
+
 /// A fully specified task: what to do, for how long, with which weights and motor limit.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TaskSpec {

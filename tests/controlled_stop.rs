@@ -41,14 +41,7 @@ fn cancel(preset: &str, frequency: Option<f64>, at: impl Fn(&Plan) -> f64) -> St
     let exec = running.executable(1, 0.0);
     let t_stop = at(&running);
     let t_s = t_stop + LEAD;
-    let swing = match spec.kind {
-        TaskKind::Swing {
-            frequency,
-            amplitude,
-            offset,
-        } => Some((frequency, amplitude, offset)),
-        _ => None,
-    };
+    let swing = spec.kind.swing();
     // The planner ends every task with its swing preset's weights and motor limit (the
     // swing-up's own 10 N m is its task's, not the arm's).
     // The arm as the planner sees it when the stop comes: a first run up to then.

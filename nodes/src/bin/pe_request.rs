@@ -124,6 +124,19 @@ struct Outcome {
     result_message: String,
 }
 
+impl Outcome {
+    /// What the action's result says of how the goal ended and of its solve.
+    fn take_result(&mut self, r: &ExecuteTaskResult) {
+        self.message = r.message.clone();
+        self.end_reason = r.end_reason.clone();
+        self.stop_plan_id = r.stop_plan_id;
+        self.cost = r.cost;
+        self.iterations = r.iterations;
+        self.solve_time = r.solve_time;
+        self.result_message = r.message.clone();
+    }
+}
+
 /// Calls `~/plan`, resending on silence (a request sent the instant the service is
 /// discovered can be lost).
 async fn call_plan(
@@ -357,17 +370,11 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
                 // Over before its plan was seen here (a short plan in lockstep): the result
                 // is all there is.
                 let (_, result) = r.map_err(|e| NodeError::Runtime(format!("result: {e:?}")))?;
+                out.take_result(&result);
                 out.success = result.success;
                 out.executed = result.plan_id != 0;
                 out.plan_id = result.plan_id;
-                out.stop_plan_id = result.stop_plan_id;
-                out.cost = result.cost;
-                out.iterations = result.iterations;
-                out.solve_time = result.solve_time;
                 out.n_steps = result.n_steps;
-                out.message = result.message.clone();
-                out.end_reason = result.end_reason.clone();
-                out.result_message = result.message;
                 return Ok(out);
             }
             Some(Ok(f)) = feedback.next(), if plan_id == 0 => plan_id = f.plan_id,
@@ -446,14 +453,8 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
         }
     }
     let r = result.expect("the loop ends after the result");
+    out.take_result(&r);
     out.success = r.success || (canceled && r.end_reason == end_reason::CANCELED);
-    out.message = r.message.clone();
-    out.end_reason = r.end_reason.clone();
-    out.stop_plan_id = r.stop_plan_id;
-    out.cost = r.cost;
-    out.iterations = r.iterations;
-    out.solve_time = r.solve_time;
-    out.result_message = r.message;
     out.score = scorer.score();
     Ok(out)
 }

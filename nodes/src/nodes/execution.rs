@@ -7,6 +7,15 @@ use pe_hybrid::control::PlannedTrajectory;
 use pe_hybrid::phases::Phase;
 use pe_hybrid_msgs::{end_reason, ExecuteTaskFeedback, ExecuteTaskResult, HybridTrajectory};
 
+/// The scorer's RMS is NaN before the first scored sample; the messages carry 0 then.
+fn finite_or_zero(x: f64) -> f64 {
+    if x.is_finite() {
+        x
+    } else {
+        0.0
+    }
+}
+
 /// What the solve of the goal's plan reported.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SolveReport {
@@ -158,11 +167,7 @@ impl Execution {
             theta,
             theta_ref,
             tracking_error: theta - theta_ref,
-            rms_error: if score.rms_error.is_finite() {
-                score.rms_error
-            } else {
-                0.0
-            },
+            rms_error: finite_or_zero(score.rms_error),
             pam_share: score.pam_share,
             plan_id: plan.plan_id,
         }
@@ -208,11 +213,7 @@ impl Execution {
             solve_time: self.report.solve_time,
             n_steps: self.report.n_steps,
             samples: s.samples as u32,
-            rms_error: if s.rms_error.is_finite() {
-                s.rms_error
-            } else {
-                0.0
-            },
+            rms_error: finite_or_zero(s.rms_error),
             max_abs_error: s.max_abs_error,
             pam_share: s.pam_share,
             final_theta: s.final_theta,

@@ -35,6 +35,17 @@ pub fn services() -> QosProfile {
     reliable(10)
 }
 
+/// An action's feedback topic, as rcl_action has it: reliable, volatile, depth 10.
+pub fn action_feedback() -> QosProfile {
+    reliable(10)
+}
+
+/// An action's status topic, as rcl_action has it: reliable, transient local, depth 1 (rclpy's
+/// clients subscribe transient local: a volatile writer would never match them).
+pub fn action_status() -> QosProfile {
+    latched()
+}
+
 /// `/clock`: best effort, keep last 1, as rclcpp subscribes to it.
 pub fn clock() -> QosProfile {
     QosProfile::subscription_default()

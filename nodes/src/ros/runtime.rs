@@ -311,8 +311,8 @@ impl<P: NodeParams> RosNode<P> {
             goal_service: qos::services(),
             result_service: qos::services(),
             cancel_service: qos::services(),
-            feedback_publisher: qos::reliable(10),
-            status_publisher: qos::latched(),
+            feedback_publisher: qos::action_feedback(),
+            status_publisher: qos::action_status(),
         };
         self.node
             .create_action_server::<G, R, F>(mapping, &n, action_type, q)
@@ -336,8 +336,8 @@ impl<P: NodeParams> RosNode<P> {
             goal_service: qos::services(),
             result_service: qos::services(),
             cancel_service: qos::services(),
-            feedback_subscription: qos::reliable(10),
-            status_subscription: qos::latched(),
+            feedback_subscription: qos::action_feedback(),
+            status_subscription: qos::action_status(),
         };
         self.node
             .create_action_client::<G, R, F>(mapping, &n, action_type, q)

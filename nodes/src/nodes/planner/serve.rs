@@ -21,7 +21,6 @@ use pe_hybrid::control::PlannedTrajectory;
 use pe_hybrid::plan::plan;
 use pe_hybrid::preset::{Overrides, Preset};
 use pe_hybrid::stopping::{predicted_state, stop_task};
-use pe_hybrid::task::TaskKind;
 use pe_hybrid::State;
 use pe_hybrid_msgs::*;
 use ros2_client::action::{AsyncActionServer, ExecutingGoalHandle, GoalEndStatus};
@@ -43,14 +42,7 @@ fn swing_of(request: &Request) -> Option<(f64, f64, f64)> {
         return None;
     };
     let (preset, overrides) = &**p;
-    match preset.to_spec(overrides).ok()?.kind {
-        TaskKind::Swing {
-            frequency,
-            amplitude,
-            offset,
-        } => Some((frequency, amplitude, offset)),
-        _ => None,
-    }
+    preset.to_spec(overrides).ok()?.kind.swing()
 }
 
 /// The plan request of a goal: the same fields, executed.
