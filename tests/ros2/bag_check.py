@@ -20,15 +20,7 @@ from pathlib import Path
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-results = []
-
-
-def report(name, why, *details):
-    results.append(not why)
-    print(f"ok {name}" if not why else f"FAIL {name}: {why}", flush=True)
-    for d in details:
-        print(f"    {d}", flush=True)
-
+from checks import exit_code, report
 
 def stamp(h):
     return h.stamp.sec + h.stamp.nanosec * 1e-9
@@ -106,7 +98,7 @@ def main():
         if abs(last[1]) > 0.05 or abs(last[2]) > 0.05:
             why.append(f"plan {p.plan_id}: not at rest at its end {last}")
     report("bag_controlled_ends", "; ".join(why), *details)
-    return 0 if all(results) else 1
+    return exit_code()
 
 
 if __name__ == "__main__":

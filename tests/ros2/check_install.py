@@ -25,18 +25,10 @@ import xml.etree.ElementTree as ET
 from ament_index_python.packages import (PackageNotFoundError, get_package_prefix,
                                          get_package_share_directory, get_packages_with_prefixes)
 
+from checks import exit_code, report
+
 # The values of the launch file's `plant` argument (its description names them).
 PLANTS = ("sim", "hardware", "emulator")
-
-results = []
-
-
-def report(name, why, *details):
-    results.append(not why)
-    print(f"ok {name}" if not why else f"FAIL {name}: {why}", flush=True)
-    for d in details:
-        print(f"    {d}", flush=True)
-
 
 def main():
     ap = argparse.ArgumentParser()
@@ -123,7 +115,7 @@ def main():
     except (PackageNotFoundError, ImportError) as e:
         why.append(f"{type(e).__name__}: {e}")
     report("interfaces", "; ".join(why), f"{len(a.interfaces.split())} interface files")
-    return 0 if all(results) else 1
+    return exit_code()
 
 
 if __name__ == "__main__":

@@ -36,15 +36,7 @@ from std_srvs.srv import Trigger
 from pe_hybrid_msgs.action import ExecuteTask
 from pe_hybrid_msgs.msg import HybridTrajectory
 
-results = []
-
-
-def report(name, why, *details):
-    results.append(not why)
-    print(f"ok {name}" if not why else f"FAIL {name}: {why}", flush=True)
-    for d in details:
-        print(f"    {d}", flush=True)
-
+from checks import exit_code, report
 
 class Peer:
     def __init__(self, node, ns, timeout):
@@ -264,7 +256,7 @@ def main():
            f"second: {None if r2 is None else (r2.status, r2.result.end_reason, r2.result.rms_error)}")
     node.destroy_node()
     rclpy.shutdown()
-    return 0 if all(results) else 1
+    return exit_code()
 
 
 if __name__ == "__main__":

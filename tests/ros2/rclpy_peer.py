@@ -38,6 +38,8 @@ from trajectory_msgs.msg import JointTrajectory
 from pe_hybrid_msgs.msg import HybridTrajectory
 from pe_hybrid_msgs.srv import PlanTrajectory
 
+from checks import exit_code, report
+
 # Per node: a run-time parameter to set (name, new value from old) and a read-only one to be
 # refused. The planner's run-time parameter (busy_goal) is set in rclpy_action_peer.py.
 PARAM_CASES = {
@@ -46,16 +48,6 @@ PARAM_CASES = {
     "motor_stabilizer": (("stale_periods", lambda v: v + 1), "model.arm.length"),
     "planner": (None, "max_duration"),
 }
-
-results = []
-
-
-def report(name, reason, *details):
-    results.append(not reason)
-    print(f"ok {name}" if not reason else f"FAIL {name}: {reason}", flush=True)
-    for d in details:
-        print(f"    {d}", flush=True)
-
 
 def spin_until(node, done, timeout):
     end = time.monotonic() + timeout
@@ -303,7 +295,7 @@ def main():
         check_params(node, a.namespace, name, a.timeout)
     node.destroy_node()
     rclpy.shutdown()
-    return 0 if all(results) else 1
+    return exit_code()
 
 
 if __name__ == "__main__":
