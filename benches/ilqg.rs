@@ -79,7 +79,7 @@ fn passes(c: &mut Criterion) {
 fn iteration(c: &mut Criterion) {
     let mut g = c.benchmark_group("iteration");
     g.measurement_time(Duration::from_secs(3));
-    for (n, duration) in [(1250usize, 5.0), (2500, 10.0)] {
+    for (n, duration) in [(250usize, 1.0), (1250, 5.0), (2500, 10.0)] {
         let (p, settings) = problem("paper-deg", Some(2.0), Some(duration));
         // The second iteration of the 2 Hz swing (the first starts from the trivial guess).
         let mut s = Solver::new(settings, &p, &p.initial_controls()).unwrap();
@@ -123,5 +123,49 @@ fn solves(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, passes, iteration, solves);
+/// One receding-horizon cycle as the planner runs it at 250 Hz: shift the last policy one
+/// step, re-roll it from a measured state off the plan, two iterations, fresh gains (N = 250).
+fn mpc_cycle(c: &mut Criterion) {
+    use pe_hybrid::mpc::{Mpc, MpcSettings};
+    use pe_hybrid::phases::PhaseSettings;
+    let mut g = c.benchmark_group("mpc");
+    g.measurement_time(Duration::from_secs(3));
+    let model = ModelParams::default();
+    for (name, preset, frequency) in [
+        ("swing_2hz", "paper-deg", Some(2.0)),
+        ("swing_up", "paper-swing-up", None),
+    ] {
+        let p = Preset::builtin(preset).unwrap();
+        let mut spec = p
+            .to_spec(&Overrides {
+                frequency,
+                ..Default::default()
+            })
+            .unwrap();
+        spec.initial_state = Some(pe_hybrid::State::zeros());
+        spec.phases = Some(PhaseSettings::default());
+        let planned = pe_hybrid::plan::plan(&model, &spec, &p.solver, |_| {}).unwrap();
+        let mut mpc = Mpc::new(&model, &planned, 1, 0.0, MpcSettings::default(), p.solver).unwrap();
+        let n = planned.solution.controls.len();
+        let mut k = 0usize;
+        g.bench_function(BenchmarkId::new("cycle", name), |b| {
+            b.iter(|| {
+                // Walk along the task, a state 0.01 rad and 0.05 rad/s off the plan each
+                // cycle; at its end start over (one rebuild in n cycles).
+                k = if k + 1 >= n { 0 } else { k + 1 };
+                if k == 0 {
+                    mpc = Mpc::new(&model, &planned, 1, 0.0, MpcSettings::default(), p.solver)
+                        .unwrap();
+                }
+                let mut x = planned.solution.states[k];
+                x[0] += 0.01;
+                x[1] -= 0.05;
+                black_box(mpc.cycle(k as f64 * model.dt, x).unwrap())
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, passes, iteration, solves, mpc_cycle);
 criterion_main!(benches);

@@ -47,6 +47,15 @@ pub struct RunningDerivs {
     pub lux: Matrix2x3<f64>,
 }
 
+/// The running cost's derivatives with the (diagonal) Hessians as vectors.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DiagonalDerivs {
+    pub lx: Vector3<f64>,
+    pub lu: Vector2<f64>,
+    pub lxx: Vector3<f64>,
+    pub luu: Vector2<f64>,
+}
+
 /// The quadratic tracking cost, with its reference sampled at t_k = k dt.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrackingCost {
@@ -148,30 +157,44 @@ impl TrackingCost {
     /// Derivatives of the running cost of step k.
     #[inline]
     pub fn running_derivs(&self, k: usize, x: &State, u: &Control) -> RunningDerivs {
+        let d = self.running_derivs_diagonal(k, x, u);
+        RunningDerivs {
+            lx: d.lx,
+            lu: d.lu,
+            lxx: Matrix3::from_diagonal(&d.lxx),
+            luu: Matrix2::from_diagonal(&d.luu),
+            lux: Matrix2x3::zeros(),
+        }
+    }
+
+    /// The same, with the Hessians as their diagonals (they are diagonal, and `lux` is 0).
+    #[inline]
+    pub fn running_derivs_diagonal(&self, k: usize, x: &State, u: &Control) -> DiagonalDerivs {
         let (r, rv) = self.reference[k];
         let dt2 = 2.0 * self.dt;
         let wd = if x[0] < 0.0 { self.w_d } else { 0.0 };
-        RunningDerivs {
+        DiagonalDerivs {
             lx: Vector3::new(
                 dt2 * (self.run_p * (x[0] - r) + wd * x[0]),
                 dt2 * self.run_v * (x[1] - rv),
                 dt2 * self.w_pn * x[2],
             ),
             lu: Vector2::new(dt2 * self.w_u * u[0], dt2 * self.w_m * u[1]),
-            lxx: Matrix3::from_diagonal(&Vector3::new(
-                dt2 * (self.run_p + wd),
-                dt2 * self.run_v,
-                dt2 * self.w_pn,
-            )),
-            luu: Matrix2::from_diagonal(&Vector2::new(dt2 * self.w_u, dt2 * self.w_m)),
-            lux: Matrix2x3::zeros(),
+            lxx: Vector3::new(dt2 * (self.run_p + wd), dt2 * self.run_v, dt2 * self.w_pn),
+            luu: Vector2::new(dt2 * self.w_u, dt2 * self.w_m),
         }
     }
 
     /// The terminal cost at x_N.
     #[inline]
     pub fn terminal(&self, x: &State) -> f64 {
-        let (r, rv) = self.reference[self.horizon()];
+        self.terminal_at(self.horizon(), x)
+    }
+
+    /// The terminal cost with the reference of step k (a receding window's end).
+    #[inline]
+    pub fn terminal_at(&self, k: usize, x: &State) -> f64 {
+        let (r, rv) = self.reference[k];
         let (e, ev) = (x[0] - r, x[1] - rv);
         self.term_p * e * e + self.term_v * ev * ev
     }
@@ -179,7 +202,13 @@ impl TrackingCost {
     /// Gradient and Hessian of the terminal cost.
     #[inline]
     pub fn terminal_derivs(&self, x: &State) -> (Vector3<f64>, Matrix3<f64>) {
-        let (r, rv) = self.reference[self.horizon()];
+        self.terminal_derivs_at(self.horizon(), x)
+    }
+
+    /// The same with the reference of step k.
+    #[inline]
+    pub fn terminal_derivs_at(&self, k: usize, x: &State) -> (Vector3<f64>, Matrix3<f64>) {
+        let (r, rv) = self.reference[k];
         (
             Vector3::new(
                 2.0 * self.term_p * (x[0] - r),

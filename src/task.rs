@@ -1,9 +1,9 @@
 //! The paper's tasks as iLQG problems: the PE hybrid dynamics (eq. 12) with the swing or
 //! swing-up cost, the valve-step bounds of docs/model.md §4 and the motor limit.
 
-use crate::cost::{TrackingCost, Weights};
-use crate::ilqg::{Bounds, Problem, StepDerivs};
-use crate::model::{Control, HybridDynamics, ModelParams, State};
+use crate::cost::{DiagonalDerivs, TrackingCost, Weights};
+use crate::ilqg::{Bounds, Problem, QExpansion, StepDerivs};
+use crate::model::{Control, HybridDynamics, JacobianEntries, ModelParams, State};
 use crate::phases::{PhaseSettings, PhaseSpan, SwingPhases};
 use crate::stopping::{stop_reference, StopKind, SwingFade};
 use nalgebra::{Matrix2x3, Matrix3, Vector2, Vector3};
@@ -99,6 +99,10 @@ pub struct HybridProblem {
     span: PhaseSpan,
     /// The motor limit outside the task's steps (lead-in and end) [N m].
     gentle_limit: f64,
+    /// A receding window: the solver's step 0 is the task's step `offset`, and the horizon
+    /// is `window` steps (docs/model.md §15). `None`: the whole task.
+    offset: usize,
+    window: Option<usize>,
 }
 
 impl HybridProblem {
@@ -175,7 +179,57 @@ impl HybridProblem {
             motor_limit: spec.motor_limit,
             span,
             gentle_limit,
+            offset: 0,
+            window: None,
         }
+    }
+
+    /// Tracking of a sampled reference (`n + 1` samples) from `x0` with `weights`' running
+    /// terms: what a receding horizon follows where the task's own cost is on its final state
+    /// only (a swing-up tracks its offline plan; docs/model.md §15).
+    pub fn tracking(
+        model: &ModelParams,
+        weights: &Weights,
+        reference: Vec<(f64, f64)>,
+        x0: State,
+        span: PhaseSpan,
+        motor_limit: f64,
+        gentle_limit: f64,
+    ) -> Self {
+        Self {
+            dynamics: HybridDynamics::new(model),
+            cost: TrackingCost::tracking(weights, model.dt, reference),
+            x0,
+            motor_limit,
+            span,
+            gentle_limit: gentle_limit.min(motor_limit),
+            offset: 0,
+            window: None,
+        }
+    }
+
+    /// Sets x_0 (the state a receding-horizon cycle starts from).
+    pub fn set_initial_state(&mut self, x0: State) {
+        self.x0 = x0;
+    }
+
+    /// Makes the solver see `steps` steps from the task's step `offset` on. Past the task's
+    /// end the reference holds its last sample and the motor has its gentle limit; the
+    /// task's terminal cost applies only to a window that reaches the end.
+    pub fn set_window(&mut self, offset: usize, steps: usize) {
+        self.offset = offset;
+        self.window = Some(steps.max(1));
+    }
+
+    /// The task's own horizon N (whatever the window).
+    pub fn task_horizon(&self) -> usize {
+        self.cost.horizon()
+    }
+
+    /// The task's step of the solver's step k.
+    #[inline]
+    fn task_step(&self, k: usize) -> usize {
+        (self.offset + k).min(self.cost.horizon())
     }
 
     /// Where the lead-in, the task and the end lie.
@@ -214,13 +268,13 @@ impl HybridProblem {
 
     /// The initial controls the planner starts from: hold the valve, motor off.
     pub fn initial_controls(&self) -> Vec<Control> {
-        vec![Control::zeros(); self.cost.horizon()]
+        vec![Control::zeros(); Problem::horizon(self)]
     }
 }
 
 impl Problem<3, 2> for HybridProblem {
     fn horizon(&self) -> usize {
-        self.cost.horizon()
+        self.window.unwrap_or(self.cost.horizon())
     }
 
     fn initial_state(&self) -> State {
@@ -234,18 +288,23 @@ impl Problem<3, 2> for HybridProblem {
 
     #[inline]
     fn running_cost(&self, k: usize, x: &State, u: &Control) -> f64 {
-        self.cost.running(k, x, u)
+        self.cost.running(self.task_step(k), x, u)
     }
 
     #[inline]
     fn terminal_cost(&self, x: &State) -> f64 {
-        self.cost.terminal(x)
+        let end = self.offset + self.horizon();
+        if end >= self.cost.horizon() {
+            self.cost.terminal_at(self.cost.horizon(), x)
+        } else {
+            0.0
+        }
     }
 
     #[inline]
     fn derivatives(&self, k: usize, x: &State, u: &Control) -> StepDerivs<3, 2> {
         let (fx, fu) = self.dynamics.jacobians(x, u);
-        let c = self.cost.running_derivs(k, x, u);
+        let c = self.cost.running_derivs(self.task_step(k), x, u);
         StepDerivs {
             fx,
             fu,
@@ -257,14 +316,49 @@ impl Problem<3, 2> for HybridProblem {
         }
     }
 
+    type Linearization = (JacobianEntries, DiagonalDerivs);
+
+    #[inline]
+    fn linearize(&self, k: usize, x: &State, u: &Control) -> Self::Linearization {
+        (
+            self.dynamics.jacobian_entries(x, u),
+            self.cost.running_derivs_diagonal(self.task_step(k), x, u),
+        )
+    }
+
+    #[inline]
+    fn q_expansion(
+        &self,
+        (e, l): &Self::Linearization,
+        vx: &Vector3<f64>,
+        vxx: &Matrix3<f64>,
+    ) -> QExpansion<3, 2> {
+        crate::q_expansion::q_expansion(e, l, vx, vxx)
+    }
+
+    #[inline]
+    fn control_box(&self, k: usize, x: &State) -> (Control, Control) {
+        let motor_limit = self.motor_limit_at(self.offset + k);
+        let (lower, upper) = self.dynamics.valve_step_range(x);
+        (
+            Control::new(lower, -motor_limit),
+            Control::new(upper, motor_limit),
+        )
+    }
+
     #[inline]
     fn terminal_derivatives(&self, x: &State) -> (Vector3<f64>, Matrix3<f64>) {
-        self.cost.terminal_derivs(x)
+        let end = self.offset + self.horizon();
+        if end >= self.cost.horizon() {
+            self.cost.terminal_derivs_at(self.cost.horizon(), x)
+        } else {
+            (Vector3::zeros(), Matrix3::zeros())
+        }
     }
 
     #[inline]
     fn bounds(&self, k: usize, x: &State) -> Bounds<3, 2> {
-        let motor_limit = self.motor_limit_at(k);
+        let motor_limit = self.motor_limit_at(self.offset + k);
         let v = self.dynamics.valve_step_bounds(x);
         let mut d_lower = Matrix2x3::zeros();
         let mut d_upper = Matrix2x3::zeros();

@@ -2,7 +2,7 @@
 #![allow(clippy::needless_range_loop)] // index loops read like the maths here
 
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix3x2, SMatrix, Vector2, Vector3};
-use pe_hybrid::ilqg::{Bounds, Problem, Settings, Solver, StepDerivs};
+use pe_hybrid::ilqg::{Bounds, Problem, QExpansion, Settings, Solver, StepDerivs};
 use pe_hybrid::model::ModelParams;
 use pe_hybrid::preset::{Overrides, Preset};
 use pe_hybrid::task::HybridProblem;
@@ -35,6 +35,18 @@ impl Lq {
 }
 
 impl Problem<3, 2> for Lq {
+    type Linearization = StepDerivs<3, 2>;
+    fn linearize(&self, k: usize, x: &Vector3<f64>, u: &Vector2<f64>) -> StepDerivs<3, 2> {
+        self.derivatives(k, x, u)
+    }
+    fn q_expansion(
+        &self,
+        d: &StepDerivs<3, 2>,
+        vx: &Vector3<f64>,
+        vxx: &Matrix3<f64>,
+    ) -> QExpansion<3, 2> {
+        QExpansion::dense(d, vx, vxx)
+    }
     fn horizon(&self) -> usize {
         self.n
     }
@@ -160,6 +172,18 @@ fn box_limited_lq_respects_the_box_and_beats_clamped_riccati() {
 struct Concave(Lq);
 
 impl Problem<3, 2> for Concave {
+    type Linearization = StepDerivs<3, 2>;
+    fn linearize(&self, k: usize, x: &Vector3<f64>, u: &Vector2<f64>) -> StepDerivs<3, 2> {
+        self.derivatives(k, x, u)
+    }
+    fn q_expansion(
+        &self,
+        d: &StepDerivs<3, 2>,
+        vx: &Vector3<f64>,
+        vxx: &Matrix3<f64>,
+    ) -> QExpansion<3, 2> {
+        QExpansion::dense(d, vx, vxx)
+    }
     fn horizon(&self) -> usize {
         self.0.n
     }

@@ -15,6 +15,8 @@ pub struct ExecuteTaskGoal {
     pub offset: f64,
     pub duration: f64,
     pub target_angle: f64,
+    /// Execute by receding horizon.
+    pub mpc: bool,
 }
 ros_type!(ExecuteTaskGoal, "pe_hybrid_msgs", "ExecuteTask_Goal");
 

@@ -141,6 +141,8 @@ pub struct PlanTrajectoryRequest {
     pub duration: f64,
     pub target_angle: f64,
     pub execute: bool,
+    /// Execute by receding horizon (needs `execute`).
+    pub mpc: bool,
 }
 ros_type!(
     PlanTrajectoryRequest,

@@ -25,6 +25,26 @@ pub fn trajectory_msg(plan: &Plan, plan_id: u64, start: Option<f64>) -> HybridTr
     )
 }
 
+/// An MPC policy as the trajectory message, with `reference` from its first step on (the
+/// execution's, from the policy's window offset).
+pub fn policy_msg(policy: &PlannedTrajectory, reference: &[(f64, f64)]) -> HybridTrajectory {
+    let n = policy.len();
+    let last = reference.last().copied().unwrap_or((0.0, 0.0));
+    let reference: Vec<(f64, f64)> = (0..n)
+        .map(|k| reference.get(k).copied().unwrap_or(last))
+        .collect();
+    steps_msg(
+        policy.dt,
+        &policy.states,
+        &policy.controls,
+        &policy.gains,
+        &reference,
+        (policy.span, policy.gentle_motor_limit),
+        policy.plan_id,
+        Some(policy.start),
+    )
+}
+
 /// The identification experiment's plan as a trajectory message (the planner's `excite`
 /// task): the set point is both the planned state and the reference.
 pub fn excite_msg(

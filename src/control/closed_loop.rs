@@ -57,22 +57,143 @@ pub fn run_plans<P: Plant>(
     let dynamics = HybridDynamics::new(model);
     let mut pam = PamController::new(model, pi);
     let mut mot = MotorController::new(model, motor)?;
-    let mut follower = PlanFollower::new();
+    let mut ctl = Controllers {
+        dt,
+        beta: dynamics.beta(),
+        pam: &mut pam,
+        motor: &mut mot,
+        follower: PlanFollower::new(),
+        following: None,
+    };
     let mut offered = 0;
     let mut out = Vec::with_capacity(steps);
     for _ in 0..steps {
         let m = plant.read()?;
         while offered < plans.len() && plans[offered].0 <= m.time {
-            follower.offer(plans[offered].1.clone());
+            ctl.follower.offer(plans[offered].1.clone());
             offered += 1;
         }
-        if follower.advance(m.time) != Switch::None {
-            pam.reset();
+        let sample = ctl.step(plant, &m)?;
+        out.push(sample);
+        plant.advance(dt)?;
+    }
+    Ok(out)
+}
+
+/// What a receding-horizon run did besides the samples.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MpcRunStats {
+    /// Wall time of each cycle [s] (measured here, outside the core's loop).
+    pub cycle_seconds: Vec<f64>,
+    /// Iterations of each cycle.
+    pub iterations: Vec<usize>,
+    /// Cycles skipped by `run_cycle` (a forced overrun).
+    pub skipped: usize,
+    /// Steps at which the controllers had no policy to follow (and went safe).
+    pub steps_without_policy: usize,
+    /// The first of them.
+    pub first_step_without_policy: Option<usize>,
+}
+
+/// Runs a task by receding horizon: at every step the MPC re-plans from the measured
+/// state (`theta`, `theta_dot` and the PAM torque) and its policy is offered to the
+/// controllers for the next step on, as a policy from the planner node arrives one cycle
+/// after the joint state it was planned from. `run_cycle(step)` says whether the cycle of a
+/// step runs (false: it overran, and the controllers keep the last policy). The PI integral
+/// carries on from one policy to the next (they share a plan id).
+pub fn run_mpc<P: Plant>(
+    plant: &mut P,
+    model: &ModelParams,
+    mpc: &mut crate::mpc::Mpc,
+    pi: PamPiGains,
+    motor: MotorSettings,
+    steps: usize,
+    mut run_cycle: impl FnMut(usize) -> bool,
+) -> Result<(Vec<LoopSample>, MpcRunStats), ClosedLoopError> {
+    let dt = model.dt;
+    let dynamics = HybridDynamics::new(model);
+    let mut pam = PamController::new(model, pi);
+    let mut mot = MotorController::new(model, motor)?;
+    let mut ctl = Controllers {
+        dt,
+        beta: dynamics.beta(),
+        pam: &mut pam,
+        motor: &mut mot,
+        follower: PlanFollower::new(),
+        following: None,
+    };
+    let mut stats = MpcRunStats::default();
+    let mut out = Vec::with_capacity(steps);
+    let mut pending: Option<PlannedTrajectory> = None;
+    for j in 0..steps {
+        let m = plant.read()?;
+        if let Some(p) = pending.take() {
+            ctl.follower.offer(p);
         }
-        let step = follower.current().and_then(|p| p.step_at(m.time));
+        let first = j == 0;
+        if first || !mpc.finished(m.time) {
+            if first || run_cycle(j) {
+                let x = State::new(m.theta, m.theta_dot, m.pam_torque);
+                let t0 = std::time::Instant::now();
+                let c = mpc.cycle(m.time, x)?;
+                stats.cycle_seconds.push(t0.elapsed().as_secs_f64());
+                if let Some(c) = c {
+                    stats.iterations.push(c.iterations);
+                    // The first policy is there before the first command (it is the plan).
+                    if first {
+                        ctl.follower.offer(c.policy);
+                    } else {
+                        pending = Some(c.policy);
+                    }
+                }
+            } else {
+                stats.skipped += 1;
+            }
+        }
+        let sample = ctl.step(plant, &m)?;
+        if ctl.following.is_none() {
+            stats.steps_without_policy += 1;
+            stats.first_step_without_policy.get_or_insert(j);
+        }
+        out.push(sample);
+        plant.advance(dt)?;
+    }
+    Ok((out, stats))
+}
+
+/// The PAM converter and the motor stabilizer behind one plan follower.
+struct Controllers<'a> {
+    dt: f64,
+    beta: f64,
+    pam: &'a mut PamController,
+    motor: &'a mut MotorController,
+    follower: PlanFollower,
+    /// The id of the plan that gave this step's step, if any.
+    following: Option<u64>,
+}
+
+impl Controllers<'_> {
+    /// One control step at measurement `m`: the PI loop restarts when a plan of another id
+    /// takes over or the plan ends (a policy of the same plan continues it).
+    fn step<P: Plant>(
+        &mut self,
+        plant: &mut P,
+        m: &Measurement,
+    ) -> Result<LoopSample, ClosedLoopError> {
+        let before = self.follower.current().map(|p| p.plan_id);
+        match self.follower.advance(m.time) {
+            Switch::To(id) if before == Some(id) => {}
+            Switch::None => {}
+            _ => self.pam.reset(),
+        }
+        let step = self.follower.current().and_then(|p| p.step_at(m.time));
+        self.following = step
+            .as_ref()
+            .and(self.follower.current().map(|p| p.plan_id));
+        let (pam, mot, dt) = (&mut *self.pam, &mut *self.motor, self.dt);
         let pressure = match &step {
             Some(s) => {
-                let demand = PlannedTrajectory::pam_demand(s, dynamics.beta());
+                let demand = PlannedTrajectory::pam_demand(s, self.beta);
                 pam.next(&demand, m.theta, m.pam_torque, dt).pressure
             }
             None => pam.safe().pressure,
@@ -87,18 +208,16 @@ pub fn run_plans<P: Plant>(
             pressure,
             motor_torque: torque,
         })?;
-        out.push(LoopSample {
+        Ok(LoopSample {
             t: m.time,
             theta: m.theta,
             theta_dot: m.theta_dot,
             pam_torque: m.pam_torque,
             pressure_command: pressure,
             motor_torque: torque,
-            measured: m,
-        });
-        plant.advance(dt)?;
+            measured: *m,
+        })
     }
-    Ok(out)
 }
 
 /// A closed-loop run could not start or continue.
@@ -108,4 +227,80 @@ pub enum ClosedLoopError {
     Lqr(#[from] LqrError),
     #[error(transparent)]
     Plant(#[from] PlantError),
+    #[error(transparent)]
+    Mpc(#[from] crate::mpc::MpcError),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Control;
+    use crate::plant::{SimConfig, SimPlant};
+    use nalgebra::Matrix2x3;
+
+    /// A plan that holds the arm at 0.3 rad with the PAM: the PI integral builds up.
+    fn holding(id: u64, start: f64) -> PlannedTrajectory {
+        let x = State::new(0.3, 0.0, 25.0);
+        PlannedTrajectory::task_only(
+            id,
+            start,
+            0.004,
+            vec![x; 100],
+            vec![Control::zeros(); 100],
+            vec![Matrix2x3::zeros(); 100],
+        )
+    }
+
+    #[test]
+    fn the_pi_integral_carries_on_into_a_policy_of_the_same_plan_and_restarts_for_another() {
+        let model = ModelParams::default();
+        let mut plant = SimPlant::new(&model, &SimConfig::default());
+        let mut pam = PamController::new(&model, PamPiGains::default());
+        let mut motor = MotorController::new(&model, MotorSettings::default()).unwrap();
+        let mut ctl = Controllers {
+            dt: model.dt,
+            beta: HybridDynamics::new(&model).beta(),
+            pam: &mut pam,
+            motor: &mut motor,
+            follower: PlanFollower::new(),
+            following: None,
+        };
+        ctl.follower.offer(holding(1, 0.0));
+        let mut run = |ctl: &mut Controllers, steps: usize| {
+            for _ in 0..steps {
+                let m = plant.read().unwrap();
+                ctl.step(&mut plant, &m).unwrap();
+                plant.advance(model.dt).unwrap();
+            }
+        };
+        run(&mut ctl, 20);
+        let before = ctl.pam.integral();
+        assert!(before.abs() > 1e-3, "no integral built up: {before}");
+        // The next policy of plan 1 takes over at 0.1 s: the integral goes on.
+        ctl.follower.offer(holding(1, 0.1));
+        run(&mut ctl, 6);
+        assert_eq!(
+            ctl.following,
+            Some(1),
+            "{:?}",
+            ctl.follower.current().map(|p| (p.plan_id, p.start))
+        );
+        let carried = ctl.pam.integral();
+        assert!(
+            carried.abs() > before.abs() * 0.5,
+            "{carried} after {before}"
+        );
+        // Another plan restarts it at its takeover (the read at 0.2 s, step 50).
+        ctl.follower.offer(holding(2, 0.2));
+        run(&mut ctl, 24);
+        let carried = ctl.pam.integral();
+        assert_eq!(ctl.following, Some(1));
+        run(&mut ctl, 1);
+        assert_eq!(ctl.following, Some(2));
+        assert!(
+            ctl.pam.integral().abs() < carried.abs() * 0.2,
+            "{}",
+            ctl.pam.integral()
+        );
+    }
 }

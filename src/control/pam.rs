@@ -95,6 +95,11 @@ impl PamController {
         &self.gains
     }
 
+    /// The PI integral [N m].
+    pub fn integral(&self) -> f64 {
+        self.integral
+    }
+
     /// Forgets the integral (a new plan, or after a safe period).
     pub fn reset(&mut self) {
         self.integral = 0.0;

@@ -50,26 +50,30 @@ where
     let mut grad_sum = 0.0;
     let eye_u = SMatrix::<f64, NU, NU>::identity();
 
+    if n == 0 {
+        return Ok((expected, 0.0));
+    }
+    let prepare = |k: usize| {
+        (
+            problem.linearize(k, &x[k], &u[k]),
+            problem.control_box(k, &x[k]),
+        )
+    };
+    let mut next = prepare(n - 1);
     for k in (0..n).rev() {
-        let d = problem.derivatives(k, &x[k], &u[k]);
-        let vxx_fx = mul(&vxx, &d.fx);
-        let vxx_fu = mul(&vxx, &d.fu);
-        let qx = d.lx + tr_mul(&d.fx, &vx);
-        let qu = d.lu + tr_mul(&d.fu, &vx);
-        let qxx = d.lxx + tr_mul(&d.fx, &vxx_fx);
-        let quu = d.luu + tr_mul(&d.fu, &vxx_fu);
-        let qux = d.lux + tr_mul(&d.fu, &vxx_fx);
+        let (lin, (lo, hi)) = next;
+        if k > 0 {
+            next = prepare(k - 1);
+        }
+        let q = problem.q_expansion(&lin, &vx, &vxx);
+        let (qx, qu, qxx, quu, qux) = (q.qx, q.qu, q.qxx, q.quu, q.qux);
         let (quu_reg, qux_reg) = match settings.regularization {
             Regularization::Control => (quu + eye_u * lambda, qux),
-            Regularization::State => (
-                quu + tr_mul(&d.fu, &d.fu) * lambda,
-                qux + tr_mul(&d.fu, &d.fx) * lambda,
-            ),
+            Regularization::State => (quu + q.fu_fu * lambda, qux + q.fu_fx * lambda),
         };
 
-        let b = problem.bounds(k, &x[k]);
-        let lower = b.lower - u[k];
-        let upper = b.upper - u[k];
+        let lower = lo - u[k];
+        let upper = hi - u[k];
         let qp = boxqp::solve(
             &quu_reg,
             &qu,
@@ -84,31 +88,11 @@ where
         // Feedback: free rows from the free-subspace Newton system, with the clamped
         // controls' own motion (their bound rows) carried through H_fc; clamped rows follow
         // their bound (or are zero, if so set).
-        let mut clamped_rows = SMatrix::<f64, NU, NX>::zeros();
-        for i in 0..NU {
-            if let Some(at_upper) = qp.clamped[i] {
-                if settings.bound_feedback == BoundFeedback::FollowBound {
-                    let row = if at_upper {
-                        b.d_upper.row(i)
-                    } else {
-                        b.d_lower.row(i)
-                    };
-                    clamped_rows.set_row(i, &row);
-                }
-            }
-        }
-        let mut rhs = qux_reg + mul(&quu_reg, &clamped_rows);
-        for i in 0..NU {
-            if qp.clamped[i].is_some() {
-                rhs.set_row(i, &nalgebra::RowSVector::<f64, NX>::zeros());
-            }
-        }
-        let mut gain = -mul(&qp.free_inverse, &rhs);
-        for i in 0..NU {
-            if qp.clamped[i].is_some() {
-                gain.set_row(i, &clamped_rows.row(i));
-            }
-        }
+        let gain = if qp.clamped.iter().all(|c| c.is_none()) {
+            -mul(&qp.free_inverse, &qux_reg)
+        } else {
+            clamped_gain(problem, settings, k, &x[k], &qp, &quu_reg, &qux_reg)
+        };
 
         expected.linear += kk.dot(&qu);
         expected.quadratic += 0.5 * kk.dot(&(quu * kk));
@@ -118,15 +102,69 @@ where
         }
         grad_sum += rel;
 
-        // Vx  = Qx  + K' Quu k + K' Qu + Qux' k
-        // Vxx = Qxx + K' Quu K + K' Qux + Qux' K   (symmetric by construction)
+        // Vx  = Qx  + K' (Quu k + Qu) + Qux' k
+        // Vxx = Qxx + K' (Quu K + Qux) + Qux' K, symmetric: the upper triangle, mirrored.
         vx = qx + tr_mul(&gain, &(mul(&quu, &kk) + qu)) + tr_mul(&qux, &kk);
-        let cross = tr_mul(&gain, &qux);
-        vxx = qxx + tr_mul(&gain, &mul(&quu, &gain)) + cross + cross.transpose();
-        vxx = (vxx + vxx.transpose()) * 0.5;
+        let m = mul(&quu, &gain) + qux;
+        for i in 0..NX {
+            for j in i..NX {
+                let mut s = qxx[(i, j)];
+                for r in 0..NU {
+                    s += gain[(r, i)] * m[(r, j)] + qux[(r, i)] * gain[(r, j)];
+                }
+                vxx[(i, j)] = s;
+                vxx[(j, i)] = s;
+            }
+        }
 
         kff[k] = kk;
         gains[k] = gain;
     }
-    Ok((expected, if n > 0 { grad_sum / n as f64 } else { 0.0 }))
+    Ok((expected, grad_sum / n as f64))
+}
+
+/// The gain of a step where the box-QP clamped some controls: free rows from the
+/// free-subspace Newton system with the clamped controls' own motion carried through H_fc;
+/// clamped rows follow their bound (`BoundFeedback::FollowBound`) or are zero.
+#[cold]
+#[inline(never)]
+fn clamped_gain<P, const NX: usize, const NU: usize>(
+    problem: &P,
+    settings: &Settings,
+    k: usize,
+    x: &SVector<f64, NX>,
+    qp: &boxqp::BoxQpSolution<NU>,
+    quu_reg: &SMatrix<f64, NU, NU>,
+    qux_reg: &SMatrix<f64, NU, NX>,
+) -> SMatrix<f64, NU, NX>
+where
+    P: Problem<NX, NU> + ?Sized,
+{
+    let b = problem.bounds(k, x);
+    let mut clamped_rows = SMatrix::<f64, NU, NX>::zeros();
+    for i in 0..NU {
+        if let Some(at_upper) = qp.clamped[i] {
+            if settings.bound_feedback == BoundFeedback::FollowBound {
+                let row = if at_upper {
+                    b.d_upper.row(i)
+                } else {
+                    b.d_lower.row(i)
+                };
+                clamped_rows.set_row(i, &row);
+            }
+        }
+    }
+    let mut rhs = qux_reg + mul(quu_reg, &clamped_rows);
+    for i in 0..NU {
+        if qp.clamped[i].is_some() {
+            rhs.set_row(i, &nalgebra::RowSVector::<f64, NX>::zeros());
+        }
+    }
+    let mut gain = -mul(&qp.free_inverse, &rhs);
+    for i in 0..NU {
+        if qp.clamped[i].is_some() {
+            gain.set_row(i, &clamped_rows.row(i));
+        }
+    }
+    gain
 }

@@ -24,6 +24,7 @@ pub struct BoxQpSolution<const N: usize> {
 pub struct NotPositiveDefinite;
 
 /// The inverse of `H_ff` embedded in an N x N matrix (zero where clamped).
+#[inline(always)]
 pub fn free_inverse<const N: usize>(
     h: &SMatrix<f64, N, N>,
     clamped: &[Option<bool>; N],
@@ -80,6 +81,7 @@ pub fn free_inverse<const N: usize>(
 
 /// Marks the coordinates held at a bound: at the lower bound with the gradient pushing down,
 /// or at the upper bound with it pushing up.
+#[inline(always)]
 fn clamp_pattern<const N: usize>(
     x: &SVector<f64, N>,
     grad: &SVector<f64, N>,
@@ -100,6 +102,7 @@ fn clamp_pattern<const N: usize>(
 /// The exact solution for two variables: the interior minimiser if it is feasible, else the
 /// best of the four edge minimisers (a convex quadratic attains its box minimum on the
 /// boundary when the interior one is outside).
+#[inline(always)]
 fn solve_2d<const N: usize>(
     h: &SMatrix<f64, N, N>,
     g: &SVector<f64, N>,
@@ -116,12 +119,14 @@ fn solve_2d<const N: usize>(
         let value = |x: &SVector<f64, N>| x.dot(g) + 0.5 * x.dot(&(h * x));
         let mut best = SVector::<f64, N>::zeros();
         let mut best_value = f64::INFINITY;
+        // H is positive definite here, so its diagonal is positive.
+        let reciprocal = [1.0 / h[(0, 0)], 1.0 / h[(1, 1)]];
         for fixed in 0..2 {
             let free = 1 - fixed;
             for bound in [lower[fixed], upper[fixed]] {
                 let mut x = SVector::<f64, N>::zeros();
                 x[fixed] = bound;
-                x[free] = (-(g[free] + h[(free, fixed)] * bound) / h[(free, free)])
+                x[free] = (-(g[free] + h[(free, fixed)] * bound) * reciprocal[free])
                     .clamp(lower[free], upper[free]);
                 let v = value(&x);
                 if v < best_value {
@@ -147,6 +152,7 @@ fn solve_2d<const N: usize>(
 
 /// Solves the box-QP: exactly for two variables, otherwise by projected Newton from the warm
 /// start `x0` (clamped into the box first).
+#[inline(always)]
 pub fn solve<const N: usize>(
     h: &SMatrix<f64, N, N>,
     g: &SVector<f64, N>,

@@ -19,6 +19,6 @@ mod small;
 pub mod solver;
 
 pub use policy::Policy;
-pub use problem::{Bounds, Problem, StepDerivs};
+pub use problem::{Bounds, Problem, QExpansion, StepDerivs};
 pub use settings::{BoundFeedback, Regularization, Settings};
 pub use solver::{IterationInfo, Solution, SolveError, Solver, StopReason};

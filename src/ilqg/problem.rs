@@ -43,6 +43,43 @@ pub struct StepDerivs<const NX: usize, const NU: usize> {
     pub lux: SMatrix<f64, NU, NX>,
 }
 
+/// The quadratic expansion of `Q(dx, du) = l(x + dx, u + du) + V'(f(x + dx, u + du))` at one
+/// step (eqs. 14, 15), given the next step's cost-to-go `(vx, vxx)`; with `fu' fu` and
+/// `fu' fx` for the state regularization.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QExpansion<const NX: usize, const NU: usize> {
+    pub qx: SVector<f64, NX>,
+    pub qu: SVector<f64, NU>,
+    pub qxx: SMatrix<f64, NX, NX>,
+    pub quu: SMatrix<f64, NU, NU>,
+    pub qux: SMatrix<f64, NU, NX>,
+    pub fu_fu: SMatrix<f64, NU, NU>,
+    pub fu_fx: SMatrix<f64, NU, NX>,
+}
+
+impl<const NX: usize, const NU: usize> QExpansion<NX, NU> {
+    /// The expansion from dense Jacobians and cost derivatives: what any problem can use.
+    #[inline]
+    pub fn dense(
+        d: &StepDerivs<NX, NU>,
+        vx: &SVector<f64, NX>,
+        vxx: &SMatrix<f64, NX, NX>,
+    ) -> Self {
+        use super::small::{mul, tr_mul};
+        let vxx_fx = mul(vxx, &d.fx);
+        let vxx_fu = mul(vxx, &d.fu);
+        Self {
+            qx: d.lx + tr_mul(&d.fx, vx),
+            qu: d.lu + tr_mul(&d.fu, vx),
+            qxx: d.lxx + tr_mul(&d.fx, &vxx_fx),
+            quu: d.luu + tr_mul(&d.fu, &vxx_fu),
+            qux: d.lux + tr_mul(&d.fu, &vxx_fx),
+            fu_fu: tr_mul(&d.fu, &d.fu),
+            fu_fx: tr_mul(&d.fu, &d.fx),
+        }
+    }
+}
+
 /// A discrete-time optimal control problem over `horizon()` steps:
 /// minimise `sum_k l(k, x_k, u_k) + l_f(x_N)` subject to `x_{k+1} = f(k, x_k, u_k)`,
 /// `x_0 = initial_state()`, and `u_k` inside `bounds(k, x_k)`.
@@ -71,4 +108,48 @@ pub trait Problem<const NX: usize, const NU: usize> {
     ) -> (SVector<f64, NX>, SMatrix<f64, NX, NX>);
     /// The control box at step k and state x.
     fn bounds(&self, k: usize, x: &SVector<f64, NX>) -> Bounds<NX, NU>;
+
+    /// What step k gives `Q`'s expansion that does not depend on the cost-to-go: the
+    /// Jacobians and cost derivatives, or only their varying entries. The backward pass
+    /// computes step k-1's while it works through step k, so that this work (and its calls
+    /// into libm) runs beside the pass's serial chain instead of inside it.
+    type Linearization: Copy;
+
+    /// Step k's [`Problem::Linearization`] at `(x, u)`.
+    fn linearize(
+        &self,
+        k: usize,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+    ) -> Self::Linearization;
+
+    /// `Q`'s expansion from a step's linearization and the next cost-to-go. A problem with
+    /// dense Jacobians returns [`QExpansion::dense`]; one whose Jacobians are mostly zeros and
+    /// ones writes the products out (the backward pass's hot path).
+    fn q_expansion(
+        &self,
+        lin: &Self::Linearization,
+        vx: &SVector<f64, NX>,
+        vxx: &SMatrix<f64, NX, NX>,
+    ) -> QExpansion<NX, NU>;
+
+    /// The control box `(lower, upper)` at step k and state x, without the gradients of
+    /// [`Problem::bounds`] (which the backward pass needs only where a control is clamped).
+    #[inline]
+    fn control_box(&self, k: usize, x: &SVector<f64, NX>) -> (SVector<f64, NU>, SVector<f64, NU>) {
+        let b = self.bounds(k, x);
+        (b.lower, b.upper)
+    }
+
+    /// `u` clamped into the box at step k and state x.
+    #[inline]
+    fn clamp_control(
+        &self,
+        k: usize,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+    ) -> SVector<f64, NU> {
+        let (lower, upper) = self.control_box(k, x);
+        SVector::from_fn(|i, _| u[i].clamp(lower[i], upper[i]))
+    }
 }

@@ -26,7 +26,7 @@ where
     for k in 0..n {
         let x = x_out[k];
         let raw = u_nom[k] + kff[k] * alpha + gains[k] * (x - x_nom[k]);
-        let u = problem.bounds(k, &x).clamp(&raw);
+        let u = problem.clamp_control(k, &x, &raw);
         u_out[k] = u;
         cost += problem.running_cost(k, &x, &u);
         x_out[k + 1] = problem.step(k, &x, &u);
@@ -56,7 +56,7 @@ where
     let mut cost = 0.0;
     for k in 0..n {
         let x = x_out[k];
-        u[k] = problem.bounds(k, &x).clamp(&u[k]);
+        u[k] = problem.clamp_control(k, &x, &u[k]);
         cost += problem.running_cost(k, &x, &u[k]);
         x_out[k + 1] = problem.step(k, &x, &u[k]);
     }

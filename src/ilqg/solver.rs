@@ -108,6 +108,20 @@ impl<const NX: usize, const NU: usize> Solution<NX, NU> {
     }
 }
 
+fn check_initial_state<P, const NX: usize, const NU: usize>(problem: &P) -> Result<(), SolveError>
+where
+    P: Problem<NX, NU> + ?Sized,
+{
+    let x0 = problem.initial_state();
+    if x0.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(SolveError::NonFiniteInitialState(
+            x0.iter().copied().collect(),
+        ))
+    }
+}
+
 /// A control-limited iLQG solver with preallocated buffers.
 #[derive(Debug, Clone)]
 pub struct Solver<const NX: usize, const NU: usize> {
@@ -118,6 +132,11 @@ pub struct Solver<const NX: usize, const NU: usize> {
     u_new: Vec<SVector<f64, NU>>,
     kff: Vec<SVector<f64, NU>>,
     gains: Vec<SMatrix<f64, NU, NX>>,
+    /// Scratch for [`Solver::refresh_gains`], so that it allocates nothing either.
+    kff_scratch: Vec<SVector<f64, NU>>,
+    gains_scratch: Vec<SMatrix<f64, NU, NX>>,
+    /// Whether `gains` came from an unregularized pass along the current trajectory.
+    gains_fresh: bool,
     cost: f64,
     lambda: f64,
     dlambda: f64,
@@ -145,12 +164,7 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                 horizon: n,
             });
         }
-        let x0 = problem.initial_state();
-        if !x0.iter().all(|v| v.is_finite()) {
-            return Err(SolveError::NonFiniteInitialState(
-                x0.iter().copied().collect(),
-            ));
-        }
+        check_initial_state(problem)?;
         let mut u = initial_controls.to_vec();
         let mut x = vec![SVector::zeros(); n + 1];
         let cost = rollout_open_loop(problem, &mut u, &mut x);
@@ -165,6 +179,9 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             u,
             kff: vec![SVector::zeros(); n],
             gains: vec![SMatrix::zeros(); n],
+            kff_scratch: vec![SVector::zeros(); n],
+            gains_scratch: vec![SMatrix::zeros(); n],
+            gains_fresh: false,
             cost,
             lambda: settings.lambda_init,
             dlambda: 1.0,
@@ -173,6 +190,138 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             backward_failures: 0,
             stop: None,
         })
+    }
+
+    /// Starts over on `problem` from `initial_controls`, reusing the buffers (they grow only
+    /// if the horizon does): the regularizer, the counters and the stop are reset.
+    pub fn reset<P: Problem<NX, NU> + ?Sized>(
+        &mut self,
+        problem: &P,
+        initial_controls: &[SVector<f64, NU>],
+    ) -> Result<(), SolveError> {
+        let n = problem.horizon();
+        if n == 0 {
+            return Err(SolveError::EmptyHorizon);
+        }
+        if initial_controls.len() != n {
+            return Err(SolveError::InitialControlsLength {
+                given: initial_controls.len(),
+                horizon: n,
+            });
+        }
+        check_initial_state(problem)?;
+        self.resize(n);
+        self.u.copy_from_slice(initial_controls);
+        self.kff.iter_mut().for_each(|k| *k = SVector::zeros());
+        self.gains.iter_mut().for_each(|g| *g = SMatrix::zeros());
+        let cost = rollout_open_loop(problem, &mut self.u, &mut self.x);
+        if !cost.is_finite() {
+            return Err(SolveError::NonFiniteInitialCost);
+        }
+        self.cost = cost;
+        self.lambda = self.settings.lambda_init;
+        self.dlambda = 1.0;
+        self.max_lambda = self.lambda;
+        self.restart_counters();
+        Ok(())
+    }
+
+    fn resize(&mut self, n: usize) {
+        self.x.resize(n + 1, SVector::zeros());
+        self.x_new.resize(n + 1, SVector::zeros());
+        self.u.resize(n, SVector::zeros());
+        self.u_new.resize(n, SVector::zeros());
+        self.kff.resize(n, SVector::zeros());
+        self.gains.resize(n, SMatrix::zeros());
+        self.kff_scratch.resize(n, SVector::zeros());
+        self.gains_scratch.resize(n, SMatrix::zeros());
+    }
+
+    fn restart_counters(&mut self) {
+        self.gains_fresh = false;
+        self.iterations = 0;
+        self.backward_failures = 0;
+        self.stop = None;
+    }
+
+    /// Moves the trajectory, the feed-forward steps and the gains `steps` steps earlier (the
+    /// time shift of a receding horizon), repeating the last entry at the end. Allocates
+    /// nothing; follow it with [`Solver::warm_start`] from the new initial state.
+    pub fn shift(&mut self, steps: usize) {
+        fn shift_slice<T: Copy>(v: &mut [T], steps: usize) {
+            let n = v.len();
+            if n == 0 || steps == 0 {
+                return;
+            }
+            let s = steps.min(n - 1);
+            v.copy_within(s.., 0);
+            let last = v[n - 1 - s];
+            v[n - s..].iter_mut().for_each(|e| *e = last);
+        }
+        self.gains_fresh = false;
+        shift_slice(&mut self.x, steps);
+        shift_slice(&mut self.u, steps);
+        shift_slice(&mut self.kff, steps);
+        shift_slice(&mut self.gains, steps);
+    }
+
+    /// Re-rolls the current law, `u = u_k + K_k (x - x_k)`, from `problem`'s initial state
+    /// (which may have moved): the warm start of a receding-horizon cycle, after
+    /// [`Solver::shift`]. The horizon must not change. The iteration count and the stop are
+    /// reset so that [`Solver::iterate`] can go on; the regularizer is kept. If the re-rolled
+    /// law diverges, the open-loop controls are rolled out instead.
+    pub fn warm_start<P: Problem<NX, NU> + ?Sized>(
+        &mut self,
+        problem: &P,
+    ) -> Result<(), SolveError> {
+        let n = problem.horizon();
+        if n != self.u.len() {
+            return Err(SolveError::InitialControlsLength {
+                given: self.u.len(),
+                horizon: n,
+            });
+        }
+        check_initial_state(problem)?;
+        let zeros = &mut self.kff_scratch;
+        zeros.iter_mut().for_each(|k| *k = SVector::zeros());
+        let mut cost = rollout_with_law(
+            problem,
+            0.0,
+            &self.x,
+            &self.u,
+            zeros,
+            &self.gains,
+            &mut self.x_new,
+            &mut self.u_new,
+        );
+        if cost.is_finite() {
+            std::mem::swap(&mut self.x, &mut self.x_new);
+            std::mem::swap(&mut self.u, &mut self.u_new);
+        } else {
+            cost = rollout_open_loop(problem, &mut self.u, &mut self.x);
+        }
+        if !cost.is_finite() {
+            return Err(SolveError::NonFiniteInitialCost);
+        }
+        self.cost = cost;
+        self.lambda = self.lambda.min(self.settings.lambda_init);
+        self.restart_counters();
+        Ok(())
+    }
+
+    /// The trajectory `x_0 .. x_N`.
+    pub fn states(&self) -> &[SVector<f64, NX>] {
+        &self.x
+    }
+
+    /// The controls `u_0 .. u_{N-1}`.
+    pub fn controls(&self) -> &[SVector<f64, NU>] {
+        &self.u
+    }
+
+    /// The feedback gains (zero before the first backward pass).
+    pub fn gains(&self) -> &[SMatrix<f64, NU, NX>] {
+        &self.gains
     }
 
     /// The current cost.
@@ -226,6 +375,9 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             ) {
                 Ok(r) => {
                     lambda_used = self.lambda;
+                    // Unregularized gains along the trajectory held now: what
+                    // `refresh_gains` would compute, until a step is accepted.
+                    self.gains_fresh = lambda_used == 0.0;
                     break r;
                 }
                 Err(_) => {
@@ -301,6 +453,7 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             {
                 std::mem::swap(&mut self.x, &mut self.x_new);
                 std::mem::swap(&mut self.u, &mut self.u_new);
+                self.gains_fresh = false;
                 self.cost = new_cost;
                 info.cost = new_cost;
                 info.step = Some(alpha);
@@ -339,17 +492,29 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     pub fn solve<P: Problem<NX, NU> + ?Sized>(
         &mut self,
         problem: &P,
-        mut progress: impl FnMut(&IterationInfo),
+        progress: impl FnMut(&IterationInfo),
     ) -> Solution<NX, NU> {
         let start = Instant::now();
+        self.solve_in_place(problem, progress);
+        let mut s = self.solution();
+        s.solve_time = start.elapsed();
+        s
+    }
+
+    /// [`Solver::solve`] without copying the result out (read it through
+    /// [`Solver::states`], [`Solver::controls`] and [`Solver::gains`]); allocates nothing.
+    /// Returns the iterations run and the cost.
+    pub fn solve_in_place<P: Problem<NX, NU> + ?Sized>(
+        &mut self,
+        problem: &P,
+        mut progress: impl FnMut(&IterationInfo),
+    ) -> (usize, f64) {
         while self.stop.is_none() {
             let info = self.iterate(problem);
             progress(&info);
         }
         self.refresh_gains(problem);
-        let mut s = self.solution();
-        s.solve_time = start.elapsed();
-        s
+        (self.iterations, self.cost)
     }
 
     /// Recomputes the gains by a backward pass along the current trajectory, so that the
@@ -357,21 +522,24 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     /// the trajectory before its accepted step). Unregularized if Quu is positive definite
     /// everywhere, else with the current regularizer; keeps the old gains if neither works.
     pub fn refresh_gains<P: Problem<NX, NU> + ?Sized>(&mut self, problem: &P) {
-        let mut kff = self.kff.clone();
-        let mut gains = self.gains.clone();
+        if self.gains_fresh {
+            return;
+        }
         for lambda in [0.0, self.lambda] {
+            self.kff_scratch.copy_from_slice(&self.kff);
             let ok = backward_pass(
                 problem,
                 &self.settings,
                 lambda,
                 &self.x,
                 &self.u,
-                &mut kff,
-                &mut gains,
+                &mut self.kff_scratch,
+                &mut self.gains_scratch,
             )
             .is_ok();
             if ok {
-                self.gains = gains;
+                std::mem::swap(&mut self.gains, &mut self.gains_scratch);
+                self.gains_fresh = lambda == 0.0;
                 return;
             }
         }

@@ -22,6 +22,37 @@ pub struct ValveStepBounds {
     pub d_upper: RowVector3<f64>,
 }
 
+/// The Jacobians of eq. (12), of which only four entries vary:
+/// ```text
+/// df/dx = [1  dt 0]     df/du = [0    0]
+///         [a  b  c]             [d    k]
+///         [0  0  1]             [beta 0]
+/// ```
+/// with `k = dt/I`, `b = 1 - k mu`, `a = k (dsat/dtheta + m g l cos theta)`, `c = k dsat/dtau`
+/// and `d = c beta` (0 when the PAM torque of step k is the one before the valve update).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JacobianEntries {
+    pub dt: f64,
+    pub a: f64,
+    pub b: f64,
+    pub c: f64,
+    pub d: f64,
+    pub k: f64,
+    pub beta: f64,
+}
+
+impl JacobianEntries {
+    /// The dense `df/dx`.
+    pub fn fx(&self) -> Matrix3<f64> {
+        Matrix3::new(1.0, self.dt, 0.0, self.a, self.b, self.c, 0.0, 0.0, 1.0)
+    }
+
+    /// The dense `df/du`.
+    pub fn fu(&self) -> Matrix3x2<f64> {
+        Matrix3x2::new(0.0, 0.0, self.d, self.k, self.beta, 0.0)
+    }
+}
+
 /// Eq. (12) for one parameter set; cheap to copy, allocation-free.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HybridDynamics {
@@ -102,30 +133,39 @@ impl HybridDynamics {
         (self.step(x, u), fx, fu)
     }
 
+    /// The entries of the Jacobians that depend on `(x, u)`; the rest are constants
+    /// (see [`JacobianEntries`]). Piecewise where sat clips.
+    #[inline]
+    pub fn jacobian_entries(&self, x: &State, u: &Control) -> JacobianEntries {
+        let s = self.saturated(x, u);
+        let k = self.dt_over_i;
+        JacobianEntries {
+            dt: self.dt,
+            a: k * (s.d_theta + self.gravity_coef * x[0].cos()),
+            b: 1.0 - k * self.friction,
+            c: k * s.d_tau,
+            d: if self.after_update {
+                k * s.d_tau * self.beta
+            } else {
+                0.0
+            },
+            k,
+            beta: self.beta,
+        }
+    }
+
     /// The Jacobians `(df/dx, df/du)` at `(x, u)`; piecewise where sat clips.
     #[inline]
     pub fn jacobians(&self, x: &State, u: &Control) -> (Matrix3<f64>, Matrix3x2<f64>) {
-        let s = self.saturated(x, u);
-        let cos = x[0].cos();
-        let k = self.dt_over_i;
-        let fx = Matrix3::new(
-            1.0,
-            self.dt,
-            0.0,
-            k * (s.d_theta + self.gravity_coef * cos),
-            1.0 - k * self.friction,
-            k * s.d_tau,
-            0.0,
-            0.0,
-            1.0,
-        );
-        let du1 = if self.after_update {
-            k * s.d_tau * self.beta
-        } else {
-            0.0
-        };
-        let fu = Matrix3x2::new(0.0, 0.0, du1, k, self.beta, 0.0);
-        (fx, fu)
+        let e = self.jacobian_entries(x, u);
+        (e.fx(), e.fu())
+    }
+
+    /// The valve-step bounds without their gradients: `(lower, upper)`.
+    #[inline]
+    pub fn valve_step_range(&self, x: &State) -> (f64, f64) {
+        let (upper_target, _) = self.limits.target_upper(x[0]);
+        (-x[2], upper_target - x[2])
     }
 
     /// The valve-step bounds at state x.

@@ -8,6 +8,8 @@ pub struct TorqueLimits {
     tau_p_max: f64,
     tau_p_base: f64,
     theta_max: f64,
+    /// `tau_p_max / theta_max`, so that no division sits in the rollout's chain.
+    per_rad: f64,
 }
 
 /// A saturated torque with its partial derivatives.
@@ -27,6 +29,7 @@ impl TorqueLimits {
             tau_p_max: p.tau_p_max,
             tau_p_base: p.tau_p_base,
             theta_max: p.theta_max,
+            per_rad: p.tau_p_max / p.theta_max,
         }
     }
 
@@ -38,13 +41,13 @@ impl TorqueLimits {
     /// `tau_max(theta) = tau_p_max (theta_max - theta) / theta_max + tau_p_base` (eq. 11).
     #[inline]
     pub fn tau_max(&self, theta: f64) -> f64 {
-        self.tau_p_max * (self.theta_max - theta) / self.theta_max + self.tau_p_base
+        self.per_rad * (self.theta_max - theta) + self.tau_p_base
     }
 
     /// `d tau_max / d theta`.
     #[inline]
     pub fn tau_max_slope(&self) -> f64 {
-        -self.tau_p_max / self.theta_max
+        -self.per_rad
     }
 
     /// The upper end of the PAM torque target range and its slope in theta. Below

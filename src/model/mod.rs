@@ -12,7 +12,7 @@ pub mod pam;
 pub mod params;
 pub mod valve;
 
-pub use dynamics::HybridDynamics;
+pub use dynamics::{HybridDynamics, JacobianEntries};
 pub use limits::TorqueLimits;
 pub use pam::PamMap;
 pub use params::{ModelParams, ParamError};

@@ -100,6 +100,7 @@ class PlanTrajectoryRequest(IdlStruct, typename="pe_hybrid_msgs::srv::dds_::Plan
     duration: float64 = 0.0
     target_angle: float64 = 0.0
     execute: bool = False
+    mpc: bool = False
 
 
 @final

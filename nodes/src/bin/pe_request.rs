@@ -63,6 +63,11 @@ struct Cli {
     /// Cancel the goal this long [s, plant time] after the plan's start.
     #[arg(long, global = true)]
     cancel_after: Option<f64>,
+    /// Execute by receding horizon: the planner re-plans from the arm's state every
+    /// cycle (its mpc.horizon and mpc.iterations parameters) instead of following the plan
+    /// with its gains.
+    #[arg(long, global = true)]
+    mpc: bool,
 }
 
 #[derive(Subcommand)]
@@ -210,6 +215,7 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
         preset: cli.preset.clone(),
         duration: cli.duration,
         execute: !cli.no_execute,
+        mpc: cli.mpc,
         ..Default::default()
     };
     match cli.task {
@@ -295,6 +301,7 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
         offset: req.offset,
         duration: req.duration,
         target_angle: req.target_angle,
+        mpc: req.mpc,
     };
     if cli.no_execute {
         let reply = call_plan(&client, &req, deadline).await?;

@@ -157,6 +157,8 @@ pub async fn run<L: ControlLaw>(
     let mut last_state: Option<(Instant, Header, f64)> = None;
     let mut stale = false;
     let mut last_plan_id = 0;
+    // The start of the newest policy of `last_plan_id` (an MPC sends one a cycle).
+    let mut last_policy_start = f64::NEG_INFINITY;
     // A plan taken before any joint state: checked against the first one's time.
     let mut plan_unchecked = false;
     loop {
@@ -195,6 +197,11 @@ pub async fn run<L: ControlLaw>(
                             // back to where that plan left it, long after.
                             log.info(&format!("plan {} ended before it arrived: not followed", p.plan_id));
                             last_plan_id = p.plan_id;
+                        } else if p.plan_id == last_plan_id && p.start > last_policy_start + 1e-9 {
+                            // The next policy of the plan followed (receding horizon): it
+                            // takes over at its start, the PI integral carrying on.
+                            last_policy_start = p.start;
+                            follower.offer(p);
                         } else if p.plan_id != last_plan_id {
                             log.info(&format!("plan {} ({} steps) starts at t = {:.3} s", p.plan_id, p.len(), p.start));
                             if let Some((_, _, now)) = &last_state {
@@ -206,6 +213,7 @@ pub async fn run<L: ControlLaw>(
                                 }
                             }
                             last_plan_id = p.plan_id;
+                            last_policy_start = p.start;
                             // Without a joint state yet, the first one decides.
                             plan_unchecked = now.is_none();
                             let start = p.start;
@@ -258,7 +266,10 @@ pub async fn run<L: ControlLaw>(
                     if let Some(p) = follower.current() { law.new_plan(p); }
                 }
                 // A plan that has ended is dropped; a waiting one takes over at its start.
+                let before = follower.current().map(|p| p.plan_id);
                 match follower.advance(t) {
+                    // A policy of the same plan: the controllers go on as they were.
+                    Switch::To(id) if before == Some(id) => {}
                     Switch::To(id) => {
                         log.info(&format!("plan {id} took over at t = {t:.3} s"));
                         if let Some(p) = follower.current() { law.new_plan(p); }

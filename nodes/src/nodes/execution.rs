@@ -61,6 +61,11 @@ impl Execution {
         }
     }
 
+    /// Adds `text` to what the result's message says of the execution.
+    pub fn note(&mut self, text: &str) {
+        self.report.message = format!("{}; {text}", self.report.message);
+    }
+
     pub fn plan_id(&self) -> u64 {
         self.plan.plan_id
     }

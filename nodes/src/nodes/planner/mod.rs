@@ -6,6 +6,7 @@
 //! the `~/execute_task` action (plan, execute, feedback, cancel, result) and `~/stop`
 //! ([`serve`]).
 
+mod mpc_loop;
 mod serve;
 pub use serve::run;
 
@@ -14,6 +15,7 @@ use crate::ros::params::NodeParams;
 use pe_hybrid::identify::excite::{Excitation, ExciteSettings};
 use pe_hybrid::identify::excite_plan::excite_plan;
 use pe_hybrid::model::ModelParams;
+use pe_hybrid::mpc::MpcSettings;
 use pe_hybrid::phases::PhaseSettings;
 use pe_hybrid::plan::plan;
 use pe_hybrid::preset::{Overrides, Preset, TaskType};
@@ -44,6 +46,9 @@ pub struct PlannerParams {
     pub busy_goal: String,
     /// Feedback of `~/execute_task` this often [Hz].
     pub feedback_rate: f64,
+    /// An execution by receding horizon (a request's `mpc`): the horizon and the iLQG
+    /// iterations per cycle (docs/model.md §15).
+    pub mpc: MpcSettings,
     pub model: ModelParams,
 }
 
@@ -58,6 +63,7 @@ impl Default for PlannerParams {
             phases: PhaseSettings::default(),
             busy_goal: "reject".into(),
             feedback_rate: 10.0,
+            mpc: MpcSettings::default(),
             model: ModelParams::default(),
         }
     }
@@ -105,6 +111,9 @@ impl NodeParams for PlannerParams {
                 self.busy_goal
             ));
         }
+        self.mpc
+            .validate(self.model.dt)
+            .map_err(|e| format!("parameter {e}"))?;
         self.phases
             .validate()
             .map_err(|e| format!("parameter {}", e.replacen('`', "`phases.", 1)))?;
@@ -203,9 +212,21 @@ fn interpret_excite(
 
 /// Checks a request and turns it into what to plan.
 pub fn interpret(req: &PlanTrajectoryRequest, params: &PlannerParams) -> Result<Request, String> {
+    if req.mpc && !req.execute {
+        return Err(
+            "`mpc` = true needs `execute` = true: a receding horizon re-plans from the arm's state while it runs"
+                .into(),
+        );
+    }
     let task = match req.task.as_str() {
         "swing" => TaskType::Swing,
         "swing_up" => TaskType::SwingUp,
+        "excite" if req.mpc => {
+            return Err(
+                "`mpc` = true with `task` = \"excite\": the excitation is a fixed experiment; MPC runs \"swing\" and \"swing_up\""
+                    .into(),
+            )
+        }
         "excite" => return interpret_excite(req, &params.model).map(Request::Excite),
         other => {
             return Err(format!(
@@ -275,6 +296,8 @@ pub(super) struct Solved {
     pub solve_ms: f64,
     pub converged: bool,
     pub stop: String,
+    /// The plan itself (a swing or swing-up: what an MPC starts from).
+    pub plan: Option<Box<pe_hybrid::plan::Plan>>,
 }
 
 /// Solves `request` from `x0` (the arm's state when it is to be executed) on `model`
@@ -321,6 +344,7 @@ pub(super) fn solve(
                 solve_ms: m.solve_ms,
                 converged: m.stop.converged(),
                 stop: format!("{:?}", m.stop),
+                plan: Some(Box::new(p)),
             })
         }
         Request::Excite(settings) => {
@@ -340,6 +364,7 @@ pub(super) fn solve(
                 solve_ms: t.elapsed().as_secs_f64() * 1e3,
                 converged: true,
                 stop: "Excitation".into(),
+                plan: None,
             })
         }
     }

@@ -8,8 +8,9 @@
 //!
 //! [`PlanFollower`]: pe_hybrid::control::PlanFollower
 
+use super::mpc_loop::{CycleStats, MpcOutput, MpcOutputs, MpcThread};
 use super::{failure, interpret, solve, ArmState, PlannerParams, Request, Solved};
-use crate::convert::{joint_trajectory_msg, planned_trajectory, trajectory_msg};
+use crate::convert::{joint_trajectory_msg, planned_trajectory, policy_msg, trajectory_msg};
 use crate::nodes::execution::{Execution, SolveReport};
 use crate::nodes::{shutdown_signal, NodeError};
 use crate::ros::diagnostics::Diagnostics;
@@ -56,6 +57,7 @@ fn goal_request(g: &ExecuteTaskGoal) -> PlanTrajectoryRequest {
         duration: g.duration,
         target_angle: g.target_angle,
         execute: true,
+        mpc: g.mpc,
     }
 }
 
@@ -150,6 +152,23 @@ fn send_result(
     });
 }
 
+/// An execution by receding horizon.
+struct MpcRun {
+    thread: MpcThread,
+    stats: CycleStats,
+    /// The execution's reference, k = 0..=N.
+    reference: Vec<(f64, f64)>,
+    swing: Option<(f64, f64, f64)>,
+}
+
+/// The next output of the MPC threads, or never without one.
+async fn next_mpc(rx: &mut Option<MpcOutputs>) -> Option<(u64, MpcOutput)> {
+    match rx {
+        Some(r) => r.recv().await,
+        None => std::future::pending().await,
+    }
+}
+
 /// The loop's state.
 struct Planner {
     rn: RosNode<PlannerParams>,
@@ -166,6 +185,9 @@ struct Planner {
     /// takes over at its start: until then the one before it runs).
     sent: Vec<Running>,
     goal: Option<(ExecutingGoalHandle<ExecuteTaskGoal>, Execution)>,
+    mpc: Option<MpcRun>,
+    /// The outputs of an MPC thread just started, for the loop to read.
+    new_mpc: Option<MpcOutputs>,
 }
 
 impl Planner {
@@ -270,12 +292,17 @@ impl Planner {
     async fn execute<S, X, E>(
         &mut self,
         request: Request,
+        mpc: bool,
         params: &PlannerParams,
         js: &mut S,
     ) -> Result<(Solved, PlannedTrajectory), String>
     where
         S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
     {
+        let solver = match &request {
+            Request::Plan(p) => Some(p.0.solver),
+            Request::Excite(_) => None,
+        };
         let t_guess = self.takeover_time(params);
         let splice = self.in_force(t_guess);
         let x0 = self.state_at(t_guess);
@@ -298,7 +325,94 @@ impl Planner {
         }
         self.warn_if_late(id, t_s);
         self.remember(plan.clone(), swing);
+        // A new execution ends the receding horizon of the one before (its last policy
+        // runs until the new plan takes over).
+        self.end_mpc("a new plan took over");
+        if mpc {
+            let (Some(p), Some(solver)) = (solved.plan.as_deref(), solver) else {
+                return Err("mpc: only a swing or a swing-up runs by receding horizon".into());
+            };
+            let m = pe_hybrid::mpc::Mpc::new(&params.model, p, id, t_s, params.mpc, solver)
+                .map_err(|e| format!("mpc: {e}"))?;
+            let (thread, outputs) =
+                MpcThread::spawn(m, id, t_s).map_err(|e| format!("mpc: no thread: {e}"))?;
+            self.log.info(&format!(
+                "plan {id}: receding horizon of {} s, {} iterations a cycle, from t = {t_s:.3} s",
+                params.mpc.horizon, params.mpc.iterations
+            ));
+            self.mpc = Some(MpcRun {
+                thread,
+                stats: CycleStats::default(),
+                reference: p.reference.clone(),
+                swing,
+            });
+            self.new_mpc = Some(outputs);
+        }
         Ok((solved, plan))
+    }
+
+    /// Ends a receding horizon (its last policy runs on to its end), reporting its cycles.
+    fn end_mpc(&mut self, why: &str) {
+        let Some(mut run) = self.mpc.take() else {
+            return;
+        };
+        run.thread.stop();
+        let id = run.thread.plan_id;
+        let summary = run.stats.summary(self.rn.params().model.dt);
+        let msg = format!("plan {id}: receding horizon ended ({why}): {summary}");
+        self.log.info(&msg);
+        self.diag.report(
+            DiagnosticStatus::OK,
+            &msg,
+            &[("plan_id", id.to_string())],
+            self.arm.map_or(0.0, |a| a.stamp),
+        );
+        if let Some((_, e)) = self.goal.as_mut().filter(|(_, e)| e.plan_id() == id) {
+            e.note(&summary);
+        }
+    }
+
+    /// What an MPC thread handed back: a policy to publish, or its end.
+    async fn on_mpc(&mut self, id: u64, out: MpcOutput) {
+        if self.mpc.as_ref().is_none_or(|m| m.thread.plan_id != id) {
+            return; // an ended execution's last outputs
+        }
+        match out {
+            MpcOutput::Policy {
+                policy,
+                offset,
+                cycle,
+                iterations,
+                skipped,
+            } => {
+                let run = self.mpc.as_mut().expect("checked");
+                run.stats.seconds.push(cycle);
+                run.stats.iterations += iterations;
+                run.stats.skipped += skipped;
+                let reference = &run.reference[offset.min(run.reference.len() - 1)..];
+                let msg = policy_msg(&policy, reference);
+                let swing = run.swing;
+                if let Err(e) = self.out.traj.async_publish(msg).await {
+                    self.log
+                        .warn(&format!("plan {id}: policy not published: {e:?}"));
+                }
+                self.remember(policy, swing);
+            }
+            MpcOutput::Done => self.end_mpc("the task's end is planned"),
+            MpcOutput::Failed(e) => {
+                let msg = format!(
+                    "plan {id}: an MPC cycle failed ({e}); its last policy runs on to its end"
+                );
+                self.log.warn(&msg);
+                self.diag.report(
+                    DiagnosticStatus::WARN,
+                    &msg,
+                    &[],
+                    self.arm.map_or(0.0, |a| a.stamp),
+                );
+                self.end_mpc("a cycle failed");
+            }
+        }
     }
 
     fn warn_if_late(&mut self, id: u64, t_s: f64) {
@@ -326,6 +440,8 @@ impl Planner {
         S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
     {
         let arm = self.arm.ok_or("no joint state from the arm yet")?;
+        // No policy may come after the controlled end is out.
+        self.end_mpc(reason);
         let t_s = self.takeover_time(params);
         let still = arm.theta.abs() < 0.05 && arm.theta_dot.abs() < 0.05;
         let active = self
@@ -369,12 +485,13 @@ impl Planner {
         &mut self,
         handle: ExecutingGoalHandle<ExecuteTaskGoal>,
         request: Request,
+        mpc: bool,
         params: &PlannerParams,
         js: &mut S,
     ) where
         S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
     {
-        match self.execute(request, params, js).await {
+        match self.execute(request, mpc, params, js).await {
             Ok((solved, plan)) => {
                 let t_s = plan.start;
                 let report = SolveReport {
@@ -448,7 +565,7 @@ impl Planner {
                 self.log.warn(&message);
                 return failure(message);
             }
-            self.execute(request, &params, js)
+            self.execute(request, req.mpc, &params, js)
                 .await
                 .map(|(solved, plan)| (solved, plan.plan_id, Some(plan.start)))
         } else {
@@ -513,6 +630,10 @@ impl Planner {
     fn finish_goal_if_over(&mut self, t: f64) {
         if !self.goal.as_ref().is_some_and(|(_, e)| e.over(t)) {
             return;
+        }
+        let goal_plan = self.goal.as_ref().map(|(_, e)| e.plan_id());
+        if self.mpc.as_ref().map(|m| m.thread.plan_id) == goal_plan {
+            self.end_mpc("the execution ended");
         }
         let (h, e) = self.goal.take().expect("checked");
         let status = match e.ending() {
@@ -614,7 +735,10 @@ pub async fn run() -> Result<(), NodeError> {
         suite_seen: false,
         sent: Vec::new(),
         goal: None,
+        mpc: None,
+        new_mpc: None,
     };
+    let mut mpc_rx: Option<MpcOutputs> = None;
     p.diag.report(DiagnosticStatus::OK, "ready", &[], 0.0);
     let mut feedback =
         tokio::time::interval(Duration::from_secs_f64(1.0 / p.rn.params().feedback_rate));
@@ -622,8 +746,15 @@ pub async fn run() -> Result<(), NodeError> {
     let server = Arc::clone(&p.server);
 
     loop {
+        if let Some(rx) = p.new_mpc.take() {
+            mpc_rx = Some(rx);
+        }
         tokio::select! {
             _ = &mut shutdown => break,
+            out = next_mpc(&mut mpc_rx) => match out {
+                Some((id, o)) => p.on_mpc(id, o).await,
+                None => mpc_rx = None,
+            },
             Some(Ok((m, _))) = pam.next() => {
                 if m.torque.is_finite() {
                     p.last_pam = m.torque;
@@ -664,6 +795,9 @@ pub async fn run() -> Result<(), NodeError> {
                         received: Instant::now(),
                     };
                     p.arm = Some(a);
+                    if let Some(m) = &p.mpc {
+                        m.thread.send(a.stamp, State::new(a.theta, a.theta_dot, a.pam_torque.max(0.0)));
+                    }
                     if let Some((_, e)) = p.goal.as_mut() {
                         e.joint_state(a.stamp, a.theta, a.theta_dot);
                     }
@@ -729,7 +863,7 @@ pub async fn run() -> Result<(), NodeError> {
                 // A preempted goal ends once the new goal's plan is out, from its start; if
                 // the new one fails, the old one goes on.
                 let old = p.goal.take();
-                p.start_goal(executing, request, &params, &mut js).await;
+                p.start_goal(executing, request, goal.mpc, &params, &mut js).await;
                 match (old, p.goal.as_ref().map(|(_, e)| e.plan.start)) {
                     (Some((h, mut e)), Some(t_s)) => {
                         let status = match e.ending() {
@@ -795,6 +929,7 @@ pub async fn run() -> Result<(), NodeError> {
             }
         }
     }
+    p.end_mpc("shutting down");
     p.log.info("shutting down");
     Ok(())
 }
