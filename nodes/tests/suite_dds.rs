@@ -247,6 +247,25 @@ fn pe_request_mpc_runs_a_swing_by_receding_horizon_in_real_time() {
         "{cycles} cycles for {n} steps: {message}"
     );
     assert!(message.contains("p99"), "{message}");
+    // A cancel in the task: the cycles end, and a controlled end brings the arm to rest.
+    let r = request(
+        44,
+        &[
+            "swing",
+            "--freq",
+            "2",
+            "--duration",
+            "3",
+            "--mpc",
+            "--cancel-after",
+            "3.5",
+        ],
+    );
+    assert_eq!(r["end_reason"], "canceled", "{r}");
+    let stop = r["stop_plan_id"].as_u64().unwrap();
+    assert!(stop > r["plan_id"].as_u64().unwrap(), "{r}");
+    assert!(r["after_max_speed"].as_f64().unwrap() < 0.05, "{r}");
+    assert!(r["message"].as_str().unwrap().contains("MPC cycles"), "{r}");
     // After it, a plain execution is served as usual.
     let r = request(44, &["swing", "--freq", "2", "--duration", "1"]);
     assert_eq!(r["end_reason"], "completed", "{r}");

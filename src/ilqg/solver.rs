@@ -381,6 +381,8 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                     break r;
                 }
                 Err(_) => {
+                    // The failed pass overwrote part of the gains.
+                    self.gains_fresh = false;
                     failures += 1;
                     self.backward_failures += 1;
                     // Warm starts from a failed pass are meaningless.

@@ -157,9 +157,8 @@ impl Mpc {
             return Ok(None);
         }
         self.last_t = t;
-        if self.cycles > 0 {
-            self.solver.shift(k0 - self.offset);
-        }
+        // The solver holds the window at `offset` (0 before the first cycle).
+        self.solver.shift(k0 - self.offset);
         self.offset = k0;
         self.problem.set_window(k0, self.steps);
         self.problem.set_initial_state(x);

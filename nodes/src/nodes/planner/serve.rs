@@ -158,7 +158,6 @@ struct MpcRun {
     stats: CycleStats,
     /// The execution's reference, k = 0..=N.
     reference: Vec<(f64, f64)>,
-    swing: Option<(f64, f64, f64)>,
 }
 
 /// The next output of the MPC threads, or never without one.
@@ -344,7 +343,6 @@ impl Planner {
                 thread,
                 stats: CycleStats::default(),
                 reference: p.reference.clone(),
-                swing,
             });
             self.new_mpc = Some(outputs);
         }
@@ -372,10 +370,11 @@ impl Planner {
         }
     }
 
-    /// What an MPC thread handed back: a policy to publish, or its end.
-    async fn on_mpc(&mut self, id: u64, out: MpcOutput) {
+    /// What an MPC thread handed back: a policy to publish, or its end. Returns whether the
+    /// execution must be stopped (a cycle failed: its last policy would run out mid-task).
+    async fn on_mpc(&mut self, id: u64, out: MpcOutput) -> bool {
         if self.mpc.as_ref().is_none_or(|m| m.thread.plan_id != id) {
-            return; // an ended execution's last outputs
+            return false; // an ended execution's last outputs
         }
         match out {
             MpcOutput::Policy {
@@ -391,26 +390,28 @@ impl Planner {
                 run.stats.skipped += skipped;
                 let reference = &run.reference[offset.min(run.reference.len() - 1)..];
                 let msg = policy_msg(&policy, reference);
-                let swing = run.swing;
                 if let Err(e) = self.out.traj.async_publish(msg).await {
                     self.log
                         .warn(&format!("plan {id}: policy not published: {e:?}"));
                 }
-                self.remember(policy, swing);
+                false
             }
-            MpcOutput::Done => self.end_mpc("the task's end is planned"),
+            MpcOutput::Done => {
+                self.end_mpc("the task's end is planned");
+                false
+            }
             MpcOutput::Failed(e) => {
                 let msg = format!(
-                    "plan {id}: an MPC cycle failed ({e}); its last policy runs on to its end"
+                    "plan {id}: an MPC cycle failed ({e}); the execution ends through a controlled end"
                 );
-                self.log.warn(&msg);
+                self.log.error(&msg);
                 self.diag.report(
-                    DiagnosticStatus::WARN,
+                    DiagnosticStatus::ERROR,
                     &msg,
                     &[],
                     self.arm.map_or(0.0, |a| a.stamp),
                 );
-                self.end_mpc("a cycle failed");
+                true
             }
         }
     }
@@ -440,8 +441,6 @@ impl Planner {
         S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
     {
         let arm = self.arm.ok_or("no joint state from the arm yet")?;
-        // No policy may come after the controlled end is out.
-        self.end_mpc(reason);
         let t_s = self.takeover_time(params);
         let still = arm.theta.abs() < 0.05 && arm.theta_dot.abs() < 0.05;
         let active = self
@@ -451,6 +450,11 @@ impl Planner {
         if !active && still && self.goal.is_none() {
             return Ok("nothing to stop: the arm hangs at rest".into());
         }
+        // The stop is decided on the offline plan (an MPC's policies are not in `sent`: its
+        // phases and task time are the plan's). While it is solved no policy goes out (this
+        // loop is here), and the MPC ends before the controlled end does: a later policy
+        // would replace it. An execution already in its controlled end keeps its MPC, which
+        // runs on to the end.
         let stop = solve_stop(&self.sent, t_s, &arm, params).await?;
         let what = match stop {
             None => {
@@ -460,6 +464,7 @@ impl Planner {
                 "the plan was already in its controlled end: it finishes at rest".to_string()
             }
             Some((mut msg, solve_ms)) => {
+                self.end_mpc(reason);
                 let id = self.new_id();
                 msg.plan_id = id;
                 let plan = planned_trajectory(&msg)?.ok_or("the stop has no start")?;
@@ -752,7 +757,15 @@ pub async fn run() -> Result<(), NodeError> {
         tokio::select! {
             _ = &mut shutdown => break,
             out = next_mpc(&mut mpc_rx) => match out {
-                Some((id, o)) => p.on_mpc(id, o).await,
+                Some((id, o)) => {
+                    if p.on_mpc(id, o).await {
+                        let params = p.rn.params();
+                        if let Err(e) = p.stop(end_reason::ABORTED, &params, &mut js).await {
+                            p.log.error(&format!("no controlled end after the failed MPC cycle ({e})"));
+                        }
+                        p.end_mpc("a cycle failed");
+                    }
+                }
                 None => mpc_rx = None,
             },
             Some(Ok((m, _))) = pam.next() => {
