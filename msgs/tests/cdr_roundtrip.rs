@@ -230,6 +230,7 @@ fn msg_files_list_the_rust_fields_in_order() {
             "duration",
             "target_angle",
             "execute",
+            "mpc",
             "success",
             "message",
             "plan_id",
@@ -239,4 +240,20 @@ fn msg_files_list_the_rust_fields_in_order() {
             "n_steps",
         ],
     );
+    // The action's goal, result and feedback, in order, are the fields of the structs in
+    // src/execute_task.rs, in the order declared there.
+    let source = std::fs::read_to_string(format!(
+        "{}/src/execute_task.rs",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    let rust: Vec<&str> = source
+        .lines()
+        .map(str::trim)
+        .filter_map(|l| l.strip_prefix("pub "))
+        .filter_map(|l| l.split_once(':').map(|(name, _)| name))
+        .filter(|name| !name.contains(' '))
+        .collect();
+    assert!(rust.contains(&"mpc") && rust.len() > 30, "{rust:?}");
+    check("action/ExecuteTask.action", &rust);
 }

@@ -54,17 +54,7 @@ pub fn run_plans<P: Plant>(
     steps: usize,
 ) -> Result<Vec<LoopSample>, ClosedLoopError> {
     let dt = model.dt;
-    let dynamics = HybridDynamics::new(model);
-    let mut pam = PamController::new(model, pi);
-    let mut mot = MotorController::new(model, motor)?;
-    let mut ctl = Controllers {
-        dt,
-        beta: dynamics.beta(),
-        pam: &mut pam,
-        motor: &mut mot,
-        follower: PlanFollower::new(),
-        following: None,
-    };
+    let mut ctl = Controllers::new(model, pi, motor)?;
     let mut offered = 0;
     let mut out = Vec::with_capacity(steps);
     for _ in 0..steps {
@@ -111,17 +101,7 @@ pub fn run_mpc<P: Plant>(
     mut run_cycle: impl FnMut(usize) -> bool,
 ) -> Result<(Vec<LoopSample>, MpcRunStats), ClosedLoopError> {
     let dt = model.dt;
-    let dynamics = HybridDynamics::new(model);
-    let mut pam = PamController::new(model, pi);
-    let mut mot = MotorController::new(model, motor)?;
-    let mut ctl = Controllers {
-        dt,
-        beta: dynamics.beta(),
-        pam: &mut pam,
-        motor: &mut mot,
-        follower: PlanFollower::new(),
-        following: None,
-    };
+    let mut ctl = Controllers::new(model, pi, motor)?;
     let mut stats = MpcRunStats::default();
     let mut out = Vec::with_capacity(steps);
     let mut pending: Option<PlannedTrajectory> = None;
@@ -162,17 +142,28 @@ pub fn run_mpc<P: Plant>(
 }
 
 /// The PAM converter and the motor stabilizer behind one plan follower.
-struct Controllers<'a> {
+struct Controllers {
     dt: f64,
     beta: f64,
-    pam: &'a mut PamController,
-    motor: &'a mut MotorController,
+    pam: PamController,
+    motor: MotorController,
     follower: PlanFollower,
     /// The id of the plan that gave this step's step, if any.
     following: Option<u64>,
 }
 
-impl Controllers<'_> {
+impl Controllers {
+    fn new(model: &ModelParams, pi: PamPiGains, motor: MotorSettings) -> Result<Self, LqrError> {
+        Ok(Self {
+            dt: model.dt,
+            beta: HybridDynamics::new(model).beta(),
+            pam: PamController::new(model, pi),
+            motor: MotorController::new(model, motor)?,
+            follower: PlanFollower::new(),
+            following: None,
+        })
+    }
+
     /// One control step at measurement `m`: the PI loop restarts when a plan of another id
     /// takes over or the plan ends (a policy of the same plan continues it).
     fn step<P: Plant>(
@@ -190,7 +181,7 @@ impl Controllers<'_> {
         self.following = step
             .as_ref()
             .and(self.follower.current().map(|p| p.plan_id));
-        let (pam, mot, dt) = (&mut *self.pam, &mut *self.motor, self.dt);
+        let (pam, mot, dt) = (&mut self.pam, &mut self.motor, self.dt);
         let pressure = match &step {
             Some(s) => {
                 let demand = PlannedTrajectory::pam_demand(s, self.beta);
@@ -255,16 +246,8 @@ mod tests {
     fn the_pi_integral_carries_on_into_a_policy_of_the_same_plan_and_restarts_for_another() {
         let model = ModelParams::default();
         let mut plant = SimPlant::new(&model, &SimConfig::default());
-        let mut pam = PamController::new(&model, PamPiGains::default());
-        let mut motor = MotorController::new(&model, MotorSettings::default()).unwrap();
-        let mut ctl = Controllers {
-            dt: model.dt,
-            beta: HybridDynamics::new(&model).beta(),
-            pam: &mut pam,
-            motor: &mut motor,
-            follower: PlanFollower::new(),
-            following: None,
-        };
+        let mut ctl =
+            Controllers::new(&model, PamPiGains::default(), MotorSettings::default()).unwrap();
         ctl.follower.offer(holding(1, 0.0));
         let mut run = |ctl: &mut Controllers, steps: usize| {
             for _ in 0..steps {

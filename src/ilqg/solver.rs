@@ -154,42 +154,27 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
         initial_controls: &[SVector<f64, NU>],
     ) -> Result<Self, SolveError> {
         settings.validate()?;
-        let n = problem.horizon();
-        if n == 0 {
-            return Err(SolveError::EmptyHorizon);
-        }
-        if initial_controls.len() != n {
-            return Err(SolveError::InitialControlsLength {
-                given: initial_controls.len(),
-                horizon: n,
-            });
-        }
-        check_initial_state(problem)?;
-        let mut u = initial_controls.to_vec();
-        let mut x = vec![SVector::zeros(); n + 1];
-        let cost = rollout_open_loop(problem, &mut u, &mut x);
-        if !cost.is_finite() {
-            return Err(SolveError::NonFiniteInitialCost);
-        }
-        Ok(Self {
+        let mut s = Self {
             settings,
-            x_new: x.clone(),
-            u_new: u.clone(),
-            x,
-            u,
-            kff: vec![SVector::zeros(); n],
-            gains: vec![SMatrix::zeros(); n],
-            kff_scratch: vec![SVector::zeros(); n],
-            gains_scratch: vec![SMatrix::zeros(); n],
+            x: vec![],
+            u: vec![],
+            x_new: vec![],
+            u_new: vec![],
+            kff: vec![],
+            gains: vec![],
+            kff_scratch: vec![],
+            gains_scratch: vec![],
             gains_fresh: false,
-            cost,
+            cost: f64::INFINITY,
             lambda: settings.lambda_init,
             dlambda: 1.0,
             iterations: 0,
             max_lambda: settings.lambda_init,
             backward_failures: 0,
             stop: None,
-        })
+        };
+        s.reset(problem, initial_controls)?;
+        Ok(s)
     }
 
     /// Starts over on `problem` from `initial_controls`, reusing the buffers (they grow only
