@@ -1,6 +1,8 @@
 //! What the DDS end-to-end tests share: the parameter files, and a node's command on a
 //! domain of its own, on loopback only.
 
+pub mod suite;
+
 use std::path::PathBuf;
 use std::process::Command;
 
