@@ -136,14 +136,13 @@ fn mpc_cycle(c: &mut Criterion) {
         ("swing_up", "paper-swing-up", None),
     ] {
         let p = Preset::builtin(preset).unwrap();
-        let mut spec = p
+        let spec = p
             .to_spec(&Overrides {
                 frequency,
                 ..Default::default()
             })
-            .unwrap();
-        spec.initial_state = Some(pe_hybrid::State::zeros());
-        spec.phases = Some(PhaseSettings::default());
+            .unwrap()
+            .executed_from(pe_hybrid::State::zeros(), PhaseSettings::default());
         let planned = pe_hybrid::plan::plan(&model, &spec, &p.solver, |_| {}).unwrap();
         let mut mpc = Mpc::new(&model, &planned, 1, 0.0, MpcSettings::default(), p.solver).unwrap();
         let n = planned.solution.controls.len();

@@ -59,6 +59,16 @@ pub struct TaskSpec {
     pub phases: Option<PhaseSettings>,
 }
 
+impl TaskSpec {
+    /// The task as an execution plans it: from `x0`, with a lead-in to the task and a
+    /// controlled end (docs/model.md §12).
+    pub fn executed_from(mut self, x0: State, phases: PhaseSettings) -> Self {
+        self.initial_state = Some(x0);
+        self.phases = Some(phases);
+        self
+    }
+}
+
 /// Which actuators a plan may use (to check the paper's claim that neither alone suffices).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]

@@ -58,14 +58,13 @@ fn execute(truth: &ModelParams, model: &ModelParams, task: Task, push: bool) -> 
         Task::SwingUp => ("paper-swing-up", None),
     };
     let p = Preset::builtin(preset).unwrap();
-    let mut spec = p
+    let spec = p
         .to_spec(&Overrides {
             frequency,
             ..Default::default()
         })
-        .unwrap();
-    spec.initial_state = Some(State::zeros());
-    spec.phases = Some(PhaseSettings::default());
+        .unwrap()
+        .executed_from(State::zeros(), PhaseSettings::default());
     let planned = plan(model, &spec, &p.solver, |_| {}).unwrap();
     let span = planned.span;
     let dt = model.dt;

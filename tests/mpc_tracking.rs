@@ -38,14 +38,13 @@ fn planned(model: &ModelParams, task: Task) -> (Plan, Preset) {
         Task::SwingUp => ("paper-swing-up", None),
     };
     let p = Preset::builtin(preset).unwrap();
-    let mut spec = p
+    let spec = p
         .to_spec(&Overrides {
             frequency,
             ..Default::default()
         })
-        .unwrap();
-    spec.initial_state = Some(State::zeros());
-    spec.phases = Some(PhaseSettings::default());
+        .unwrap()
+        .executed_from(State::zeros(), PhaseSettings::default());
     (plan(model, &spec, &p.solver, |_| {}).unwrap(), p)
 }
 

@@ -308,14 +308,13 @@ mod tests {
     #[test]
     fn phases_survive_the_message() {
         let p = Preset::builtin("paper-deg").unwrap();
-        let mut spec = p
+        let spec = p
             .to_spec(&Overrides {
                 duration: Some(0.5),
                 ..Default::default()
             })
-            .unwrap();
-        spec.initial_state = Some(State::zeros());
-        spec.phases = Some(pe_hybrid::phases::PhaseSettings::default());
+            .unwrap()
+            .executed_from(State::zeros(), pe_hybrid::phases::PhaseSettings::default());
         let pl = plan(&ModelParams::default(), &spec, &p.solver, |_| {}).unwrap();
         assert!(pl.span.tracking_start > 0 && pl.span.tracking_end < pl.solution.controls.len());
         let back = planned_trajectory(&trajectory_msg(&pl, 5, Some(3.0)))

@@ -171,11 +171,9 @@ impl Controllers {
         plant: &mut P,
         m: &Measurement,
     ) -> Result<LoopSample, ClosedLoopError> {
-        let before = self.follower.current().map(|p| p.plan_id);
         match self.follower.advance(m.time) {
-            Switch::To(id) if before == Some(id) => {}
-            Switch::None => {}
-            _ => self.pam.reset(),
+            Switch::None | Switch::Continued(_) => {}
+            Switch::To(_) | Switch::Finished(_) => self.pam.reset(),
         }
         let step = self.follower.current().and_then(|p| p.step_at(m.time));
         self.following = step

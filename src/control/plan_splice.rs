@@ -18,8 +18,11 @@ pub struct PlanFollower {
 pub enum Switch {
     /// The same plan (or none) as before.
     None,
-    /// The pending plan with this id took over.
+    /// The pending plan with this id took over from another plan (or from none).
     To(u64),
+    /// A newer policy of the plan being followed took over (a receding horizon's next
+    /// cycle): the controllers go on as they were, their PI integral included.
+    Continued(u64),
     /// The plan with this id ended; the next pending one (if any) is current from now,
     /// without a step until its start.
     Finished(u64),
@@ -48,9 +51,15 @@ impl PlanFollower {
     /// before it never run), and a plan that has finished is dropped.
     pub fn advance(&mut self, t: f64) -> Switch {
         if let Some(i) = self.pending.iter().rposition(|p| t >= p.start) {
+            let before = self.current.as_ref().map(|p| p.plan_id);
             let next = self.pending.drain(..=i).next_back();
             self.current = next;
-            return Switch::To(self.current.as_ref().map_or(0, |p| p.plan_id));
+            let id = self.current.as_ref().map_or(0, |p| p.plan_id);
+            return if before == Some(id) {
+                Switch::Continued(id)
+            } else {
+                Switch::To(id)
+            };
         }
         if self.current.as_ref().is_some_and(|p| p.finished(t)) {
             let id = self.current.take().map_or(0, |p| p.plan_id);
@@ -103,6 +112,18 @@ mod tests {
             vec![Control::zeros(); n],
             vec![Matrix2x3::zeros(); n],
         )
+    }
+
+    #[test]
+    fn a_newer_policy_of_the_same_plan_continues_it() {
+        let mut f = PlanFollower::new();
+        f.offer(plan(1, 0.0, 100));
+        f.offer(plan(1, 0.2, 100));
+        assert_eq!(f.advance(0.1), Switch::None);
+        assert_eq!(f.advance(0.2), Switch::Continued(1));
+        assert_eq!(f.current().unwrap().start, 0.2);
+        f.offer(plan(2, 0.4, 100));
+        assert_eq!(f.advance(0.4), Switch::To(2));
     }
 
     #[test]

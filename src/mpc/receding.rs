@@ -2,7 +2,7 @@
 
 use super::settings::{MpcSettings, MpcSettingsError};
 use crate::control::PlannedTrajectory;
-use crate::ilqg::{Problem, Settings, SolveError, Solver};
+use crate::ilqg::{Settings, SolveError, Solver};
 use crate::model::{Control, ModelParams, State};
 use crate::phases::PhaseSpan;
 use crate::plan::Plan;
@@ -55,7 +55,6 @@ pub struct Mpc {
     gentle: f64,
     offset: usize,
     last_t: f64,
-    cycles: u64,
 }
 
 impl Mpc {
@@ -109,18 +108,12 @@ impl Mpc {
             gentle: plan.gentle_motor_limit,
             offset: 0,
             last_t: f64::NEG_INFINITY,
-            cycles: 0,
         })
     }
 
     /// The horizon in samples.
     pub fn steps(&self) -> usize {
         self.steps
-    }
-
-    /// Cycles run so far.
-    pub fn cycles(&self) -> u64 {
-        self.cycles
     }
 
     /// The task step of plant time `t`.
@@ -169,7 +162,6 @@ impl Mpc {
             iterations += 1;
         }
         self.solver.refresh_gains(&self.problem);
-        self.cycles += 1;
         let emit = self.steps.min(task_n - k0);
         let last = k0 + self.steps >= task_n;
         let rel = |k: usize| k.saturating_sub(k0).min(emit);
@@ -194,15 +186,5 @@ impl Mpc {
             cost: self.solver.cost(),
             last,
         }))
-    }
-
-    /// The window problem as the last cycle left it (for tests and reports).
-    pub fn problem(&self) -> &HybridProblem {
-        &self.problem
-    }
-
-    /// The window's horizon as the solver sees it.
-    pub fn window(&self) -> usize {
-        self.problem.horizon()
     }
 }

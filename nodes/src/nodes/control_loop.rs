@@ -266,10 +266,8 @@ pub async fn run<L: ControlLaw>(
                     if let Some(p) = follower.current() { law.new_plan(p); }
                 }
                 // A plan that has ended is dropped; a waiting one takes over at its start.
-                let before = follower.current().map(|p| p.plan_id);
                 match follower.advance(t) {
-                    // A policy of the same plan: the controllers go on as they were.
-                    Switch::To(id) if before == Some(id) => {}
+                    Switch::Continued(_) => {}
                     Switch::To(id) => {
                         log.info(&format!("plan {id} took over at t = {t:.3} s"));
                         if let Some(p) = follower.current() { law.new_plan(p); }

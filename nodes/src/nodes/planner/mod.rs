@@ -314,8 +314,7 @@ pub(super) fn solve(
             let (preset, overrides) = &**p;
             let mut spec = preset.to_spec(overrides).expect("checked by interpret");
             if let Some(x) = x0 {
-                spec.initial_state = Some(x);
-                spec.phases = Some(*phases);
+                spec = spec.executed_from(x, *phases);
             }
             let p =
                 plan(model, &spec, &preset.solver, |_| {}).map_err(|e| format!("solver: {e}"))?;

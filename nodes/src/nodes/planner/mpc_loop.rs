@@ -157,14 +157,13 @@ mod tests {
     fn the_thread_plans_from_the_newest_state_and_stops_when_told() {
         let model = ModelParams::default();
         let p = Preset::builtin("paper-deg").unwrap();
-        let mut spec = p
+        let spec = p
             .to_spec(&Overrides {
                 duration: Some(2.0),
                 ..Default::default()
             })
-            .unwrap();
-        spec.initial_state = Some(State::zeros());
-        spec.phases = Some(PhaseSettings::default());
+            .unwrap()
+            .executed_from(State::zeros(), PhaseSettings::default());
         let planned = plan(&model, &spec, &p.solver, |_| {}).unwrap();
         let mpc = Mpc::new(&model, &planned, 7, 10.0, MpcSettings::default(), p.solver).unwrap();
         let (mut th, mut outputs) = MpcThread::spawn(mpc, 7, 10.0).unwrap();
