@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The receding horizon in real time with the whole suite running (issue: MPC at 250 Hz):
+# The receding horizon at 250 Hz in real time with the whole suite running (docs/mpc.md):
 # brings the four nodes and the recorder up with pe_launch (real-time simulated arm), runs
 # the 0.5, 2 and 4 Hz swings and the swing-up by MPC (pe_request --mpc), and prints each
 # execution's tracking and the planner's cycle-time distribution (p50, p99, max, cycles over
@@ -8,9 +8,10 @@
 # DDS stays on loopback: inside a private network namespace when one can be made.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# Registries first (packages, crates, the build), then the namespace, which reaches none.
+[ -n "${PE_HYBRID_NETNS:-}" ] || launch_scripts/prepare.sh
 # shellcheck source=launch_scripts/loopback_only.sh
 . launch_scripts/loopback_only.sh "$@"
-cargo build --release -q -p pe_hybrid_nodes
 B=target/release
 mkdir -p out/bench_mpc
 BAG=$PWD/out/bench_mpc/rosbag2_$(date +%Y_%m_%d-%H_%M_%S)

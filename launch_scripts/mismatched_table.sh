@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The README's table "Tracking an arm that is not the model", through the node suite: the
+# The table of docs/mismatched-arm.md, "Tracking an arm that is not the model", through the node suite: the
 # simulated arm is params/arms/mismatched.yaml (sim_model:=), the suite plans with
 # params/model.yaml. The paper's tasks from the hanging arm (0.5, 2 and 4 Hz swings, the
 # swing-up) on the nominal model; then an excite run recorded and identified with
@@ -10,10 +10,10 @@
 #   launch_scripts/mismatched_table.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# Registries first (packages, crates, the build), then the namespace, which reaches none.
+[ -n "${PE_HYBRID_NETNS:-}" ] || launch_scripts/prepare.sh
 # shellcheck source=launch_scripts/loopback_only.sh
 . launch_scripts/loopback_only.sh "$@"
-launch_scripts/setup_debian.sh
-cargo build --release -q -p pe_hybrid_nodes
 B=target/release
 W=$(mktemp -d /tmp/pe_mismatched.XXXXXX)
 ARM=params/arms/mismatched.yaml

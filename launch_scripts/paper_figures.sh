@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Plans the paper's tasks offline with `pe_plan` and prints a table of the results
-# (the table and plots in the README come from this script).
+# (the table and plots of docs/performance.md come from this script).
 #   launch_scripts/paper_figures.sh [OUT_DIR]     (default: out/paper)
 set -euo pipefail
 cd "$(dirname "$0")/.."

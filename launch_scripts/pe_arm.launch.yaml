@@ -9,7 +9,7 @@
 # model:=FILE gives every node the model in FILE (params/model.yaml's keys, e.g. what
 # pe_identify wrote); sim_model:=FILE makes the simulated arm follow another model.
 # Over two machines: side:=robot on the arm's computer (bridge, controllers, emulator),
-# side:=workstation record:=true on the other (planner, recorder); README "Two machines".
+# side:=workstation record:=true on the other (planner, recorder); docs/two-hosts.md.
 launch:
 - arg:
     name: side

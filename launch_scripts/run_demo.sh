@@ -10,10 +10,10 @@
 # ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST in any case.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# Registries first (packages, crates, the build), then the namespace, which reaches none.
+[ -n "${PE_HYBRID_NETNS:-}" ] || launch_scripts/prepare.sh
 # shellcheck source=launch_scripts/loopback_only.sh
 . launch_scripts/loopback_only.sh "$@"
-launch_scripts/setup_debian.sh
-cargo build --release -q -p pe_hybrid_nodes
 B=target/release
 mkdir -p out/demo
 RECORD=${RECORD:-true}
@@ -36,6 +36,8 @@ if [ "$RECORD" = true ]; then
   echo "== the recorded run"
   $B/pe_bag info "$BAG"
   $B/pe_bag plot "$BAG" -o "$BAG"_plot
+  # The README's picture of the demo (docs/figures/demo.png): this run's plot.
+  cp "${BAG}_plot.png" docs/figures/demo.png
   echo "bag:  $BAG"
-  echo "plot: ${BAG}_plot.png (and .svg)"
+  echo "plot: ${BAG}_plot.png (and .svg; also docs/figures/demo.png)"
 fi

@@ -19,7 +19,7 @@ get_filename_component(PE_HYBRID_WORKSPACE "${CMAKE_CURRENT_SOURCE_DIR}/.." REAL
 
 find_program(CARGO_EXECUTABLE cargo HINTS "$ENV{CARGO_HOME}/bin" "$ENV{HOME}/.cargo/bin")
 if(NOT CARGO_EXECUTABLE)
-  message(FATAL_ERROR "pe_hybrid: cargo not found (PATH, $CARGO_HOME/bin, ~/.cargo/bin). Install Rust 1.88 or newer with rustup (README, \"As a ROS 2 package\").")
+  message(FATAL_ERROR "pe_hybrid: cargo not found (PATH, $CARGO_HOME/bin, ~/.cargo/bin). Install Rust 1.88 or newer with rustup (docs/ros2-package.md).")
 endif()
 execute_process(COMMAND "${CARGO_EXECUTABLE}" --version OUTPUT_VARIABLE PE_HYBRID_CARGO_VERSION OUTPUT_STRIP_TRAILING_WHITESPACE)
 message(STATUS "pe_hybrid: ${PE_HYBRID_CARGO_VERSION} (${CARGO_EXECUTABLE})")

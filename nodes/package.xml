@@ -15,7 +15,7 @@
   <buildtool_depend>ament_cmake</buildtool_depend>
   <!-- cargo (Rust 1.88 or newer) builds the executables. It is not declared as a rosdep
        key: rosdep's `cargo` installs the distribution's, which is older than 1.88 on
-       Ubuntu 24.04 and Debian 12. Install Rust with rustup (README, "As a ROS 2 package"). -->
+       Ubuntu 24.04 and Debian 12. Install Rust with rustup (docs/ros2-package.md). -->
 
   <depend>pe_hybrid_msgs</depend>
   <!-- The interfaces the nodes speak besides their own (on the wire only: nothing links

@@ -55,7 +55,7 @@
     joint_name: knee
     robot_description: true # the arm's URDF on /robot_description (from the model and the safety limits)
     tf_rate: 50.0           # [Hz] the knee's transform on /tf (0: none, e.g. with robot_state_publisher)
-    safety:                 # enforced whatever the controllers send (README: Safety)
+    safety:                 # enforced whatever the controllers send (docs/node-suite.md: Safety)
       angle_min: -1.6       # [rad] beyond: PAM vented, motor may only push back
       angle_max: 4.0        # [rad]
       velocity_limit: 20.0  # [rad/s] over it: latched fault (a swing from hanging peaks at 14)

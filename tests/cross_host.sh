@@ -57,7 +57,7 @@ cleanup() {
 trap cleanup EXIT
 two_hosts_up "$H" || exit 2
 
-# Each host's DDS settings, as the README's "Two machines" section gives them.
+# Each host's DDS settings, as docs/two-hosts.md gives them.
 unset ROS_LOCALHOST_ONLY ROS_AUTOMATIC_DISCOVERY_RANGE
 export ROS_DOMAIN_ID=47 ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
 # The nodes' logs (kept when a check fails) say when a server sent a reply before it saw the
@@ -237,7 +237,7 @@ long_ones = [u for u in unexplained if u[1] >= 16.0]
 if os.environ.get("PE_XHOST_JUDGE_PERIODS") == "1":
     need(not long_ones, "bridge periods of 16 ms or more after the join (s after join, ms) that a plain loop beside it did not see: %s" % long_ones)
     # More of the shorter ones is the load of one more reader on 2 cores, not a stall:
-    # reported (README, Known limits), not judged.
+    # reported (docs/known-limits.md), not judged.
     if len(unexplained) > limit:
         print("(more bridge periods over 8 ms around the join than the rest of the run: %d, %.1f expected, at most %d by chance; none of 16 ms or more)" % (len(unexplained), expected, limit), file=sys.stderr)
 elif unexplained:

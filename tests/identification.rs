@@ -1,5 +1,5 @@
-//! Identification of an arm that is not the model (issue: identify the model from recorded
-//! runs): the excitation experiment run on a simulated arm whose true parameters differ
+//! Identification of an arm that is not the model from recorded runs (docs/identification.md):
+//! the excitation experiment run on a simulated arm whose true parameters differ
 //! from `params/model.yaml` (I +20 %, mu x2, mass +10 %, C +25 %, a PAM 15 % weaker than
 //! its fits, 5 mm of laxity and a finite tendon stiffness, where the nominal model has
 //! neither), with sensor noise and the I/O board's quantization; then the fits.

@@ -3,8 +3,9 @@
 //! of laxity, a tendon spring), with sensor noise, driven by the PAM converter and the motor
 //! stabilizer step for step as the nodes do. Each task is planned from the hanging arm with
 //! its lead-in and controlled end, first on the nominal model, then on the model identified
-//! from an excitation run of the same arm. The table goes to stdout (README, "Tracking an arm
-//! that is not the model"); the aims of the issue are asserted.
+//! from an excitation run of the same arm. The table goes to stdout (docs/mismatched-arm.md):
+//! `cargo test --release --test mismatched_arm -- --nocapture`. The tracking bounds of
+//! docs/mismatched-arm.md are asserted.
 
 #[path = "common/arms.rs"]
 mod arms;

@@ -1,8 +1,8 @@
 //! Receding-horizon iLQG (docs/model.md §15) against the plan with its gains, in closed loop
 //! step for step as the nodes run: on the arm that is not the model (params/arms/
 //! mismatched.yaml), planned on the nominal model, with sensor noise and a 0.2 s, 20 N m push
-//! in the middle of the task; and on the exact model. The table goes to stdout (README,
-//! "Receding horizon (MPC)"): `cargo test --release --test mpc_tracking -- --nocapture`.
+//! in the middle of the task; and on the exact model. The table goes to stdout (docs/mpc.md):
+//! `cargo test --release --test mpc_tracking -- --nocapture`.
 //! Cycle times are reported, not asserted (the benchmark `mpc_cycle` measures them).
 
 #[path = "common/arms.rs"]

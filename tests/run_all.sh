@@ -32,14 +32,19 @@ isolated() {
 }
 export ROS_LOCALHOST_ONLY=1 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 
+# --- the set-up from nothing: a fresh clone, an empty CARGO_HOME (needs the registries, so
+# outside the namespace)
+echo "== the set-up on a cold cache (tests/cold_setup.sh)"
+log=$(mktemp)
+status=0
+if ! tests/cold_setup.sh 2>&1 | tee "$log"; then status=1; fi
+
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== cargo clippy"
 cargo clippy --workspace --all-targets -q -- -D warnings
 # (clippy has type-checked every target, benches included; the tests build what they run)
 echo "== tests, DDS ones included (network namespace with loopback only)"
-log=$(mktemp)
-status=0
 if ! isolated cargo test --workspace -q -- --include-ignored --skip udp_path_ 2>&1 | tee "$log"; then status=1; fi
 # The hardware path over UDP: each test is five processes, some in loops that never sleep
 # (lockstep), so they run one at a time, in a namespace of their own.
@@ -48,6 +53,8 @@ if ! isolated cargo test -q -p pe_hybrid_nodes --test hardware_udp -- --include-
 if [ -x tests/interop/run_interop.sh ]; then
   echo "== interoperability with Cyclone DDS (Python peer)"
   cargo build --release -q -p pe_hybrid_nodes --bins --example managed_node
+  echo "== the main job: launch_scripts/run_demo.sh, as a new user runs it (its own network namespace)"
+  if ! tests/demo_check.sh 2>&1 | tee -a "$log"; then status=1; fi
   if ! isolated tests/interop/run_interop.sh target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
   echo "== lifecycle (managed node) interoperability with Cyclone DDS: an example node, then the plant bridge"
   if ! isolated tests/interop/run_lifecycle_interop.sh target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
@@ -64,7 +71,7 @@ if [ -x tests/interop/run_interop.sh ]; then
   # memory and period checks are judged (3 minutes after the first 5; 10 minutes by hand).
   echo "== two hosts: the suite split over a veth pair at MTU 1500 (8 minutes)"
   if ! isolated tests/cross_host.sh 8 target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
-  # The 10-minute figure is measured by hand (tests/soak_record.sh 10, see README); CI runs
+  # The 10-minute figure is measured by hand (tests/soak_record.sh 10, see docs/recording.md); CI runs
   # the same check for one minute.
   echo "== nothing lost: 1 minute recorded at 250 Hz"
   if isolated tests/soak_record.sh 1 target/release .venv/bin/python 2>&1 | tee "$log.soak"; then
@@ -79,7 +86,7 @@ if grep -qE '^FAIL |--- FAILED$|^test .* FAILED$' "$log"; then
   echo "== what failed"
   grep -E '^FAIL |--- FAILED$|^test .* FAILED$' "$log" | cut -c1-400
 fi
-awk '/^test result:|^interop:|^ros2:|^lifecycle interop:|^bag interop:|^cross-host:|^soak:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+awk '/^test result:|^demo:|^cold set-up:|^interop:|^ros2:|^lifecycle interop:|^bag interop:|^cross-host:|^soak:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      END { printf "tests: %d passed, %d failed\n", p, f }' "$log"
 rm -f "$log"
 exit "$status"

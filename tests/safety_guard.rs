@@ -96,7 +96,7 @@ fn freshness_and_safe_together() {
             stale(true, false),
         ), // a future one
         (10, None, Some(10), true, false, false, stale(true, false)),
-        (10, None, None, false, false, false, alone(true, true)),
+        (10, None, None, false, false, false, Mode::Awaiting), // none since activation
         (10, Some(10), None, false, true, false, alone(false, true)),
     ];
     for (i, (at, p, m, together, p_on, m_on, mode)) in rows.into_iter().enumerate() {
@@ -355,14 +355,7 @@ fn inactive_guard_applies_nothing_and_board_faults_do_not_latch() {
     // Offers made before activation are not applied after it.
     g.sensor(DT, &sample(1, 0.0));
     g.activate(DT).unwrap();
-    assert_eq!(
-        g.decide().status.mode,
-        Mode::Stale {
-            pressure: true,
-            motor: true,
-            both_safe: true
-        }
-    );
+    assert_eq!(g.decide().status.mode, Mode::Awaiting);
 }
 
 #[test]

@@ -274,7 +274,7 @@ impl Drop for Rig {
 
 /// Runs a client; if it never found its service (it sent nothing), runs a new one, up to
 /// three times. rustdds sometimes leaves a new participant without a match for a service for
-/// tens of seconds on a loaded 2-core machine (README, "Known limits"); a fresh participant
+/// tens of seconds on a loaded 2-core machine (docs/known-limits.md); a fresh participant
 /// finds it. Any other answer, failures included, is returned as it is.
 fn first_contact(run: impl Fn() -> Value) -> Value {
     let mut r = run();

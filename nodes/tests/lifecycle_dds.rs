@@ -56,7 +56,7 @@ async fn managed_node(mut lc: LifecycleServer, mut faults: mpsc::Receiver<()>) {
 }
 
 /// A call; idempotent ones are resent after 2 s of silence (ros2-client's server can lose
-/// the first reply to a new client, see the README's known limits).
+/// the first reply to a new client, see docs/known-limits.md).
 async fn call<Q: Message + Clone + 'static, A: Message + 'static>(
     c: &Client<Q, A>,
     q: Q,

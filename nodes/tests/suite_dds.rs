@@ -213,7 +213,7 @@ fn a_killed_controller_makes_the_arm_go_safe_and_the_loop_resumes_after_restart(
     });
     suite.spawn("plant_bridge");
     // A fresh watcher: a subscriber that had matched the killed bridge's participant does
-    // not always match its successor's /diagnostics writer (rustdds; README, Known limits).
+    // not always match its successor's /diagnostics writer (rustdds; docs/known-limits.md).
     let _ = watcher.kill();
     let _ = watcher.wait();
     let (mut watcher, rx) = watch(33);
@@ -511,7 +511,7 @@ fn a_node_with_another_model_than_the_plant_is_named_and_commands_only_safely() 
     }
 }
 
-/// The identification issue end to end: the suite on an arm that is not its model
+/// Identification end to end: the suite on an arm that is not its model
 /// (params/arms/mismatched.yaml, with sensor noise), `pe_request excite` from the hanging
 /// arm recorded by the recorder, then `pe_identify` on the bag.
 #[test]

@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-/// The MPC's knobs. The defaults are the ones the README's figures use.
+/// The MPC's knobs. The defaults are the ones the figures of docs/mpc.md use.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MpcSettings {

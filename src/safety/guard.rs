@@ -4,7 +4,8 @@
 //!
 //! Order of the rules in [`Guard::decide`]:
 //! 1. not activated, or a latched fault: safe outputs (PAM vented, motor off, both disabled);
-//! 2. freshness: a command answering a sample more than `command_timeout_periods - 1`
+//! 2. freshness: until the first command after activation, both actuators are safe
+//!    (awaiting); then a command answering a sample more than `command_timeout_periods - 1`
 //!    periods old (or a future one) is stale and that actuator is safe; with
 //!    `safe_together`, both are;
 //! 3. limits: pressure into [0, `pressure_max`], torque into +-`motor_torque_limit`;
@@ -349,7 +350,9 @@ impl Guard {
     fn limit(&self, status: &mut GuardStatus) -> Decision {
         let s = self.sample.unwrap_or_default();
         let (mut p, mut m) = (self.fresh(self.pressure), self.fresh(self.motor));
-        if p.is_none() || m.is_none() {
+        if self.pressure.is_none() && self.motor.is_none() {
+            status.mode = Mode::Awaiting;
+        } else if p.is_none() || m.is_none() {
             status.mode = Mode::Stale {
                 pressure: p.is_none(),
                 motor: m.is_none(),

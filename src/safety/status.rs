@@ -42,6 +42,9 @@ pub enum Mode {
     Running,
     /// A latched fault: outputs safe until cleared.
     Latched(Fault),
+    /// Activated, and no command has come since: outputs safe until the controllers' first
+    /// commands.
+    Awaiting,
     /// Activated, but commands are missing or stale (`pressure`, `motor`: which); with
     /// `safe_together` one stale actuator makes both safe (`both_safe`).
     Stale {
@@ -142,6 +145,10 @@ impl fmt::Display for GuardStatus {
         match self.mode {
             Mode::Inactive => write!(f, "inactive: outputs safe until activated")?,
             Mode::Running => write!(f, "running")?,
+            Mode::Awaiting => write!(
+                f,
+                "active: waiting for the controllers' first commands; PAM vented, motor off"
+            )?,
             Mode::Latched(fault) => write!(
                 f,
                 "fault latched: {fault}; PAM vented, motor off until clear_fault"

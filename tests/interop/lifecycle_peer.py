@@ -217,7 +217,7 @@ def main():
         r, _ = srv["change_state"].call(a.timeout, transition=Transition(tid, label))  # sent once
         now = state()
         rec["state_after"] = list(now)
-        # ros2-client can lose a reply (README, known limits); the state tells what happened
+        # ros2-client can lose a reply (docs/known-limits.md); the state tells what happened
         rec["success"] = None if r is None else r.success
         if r is None:
             rec["reply_lost"] = True

@@ -12,6 +12,8 @@ pub struct Suite {
     domain: u16,
     lockstep: bool,
     children: Vec<(String, Child)>,
+    /// Where each node's stdout and stderr go (`NAME.log`); `None`: nowhere.
+    log_dir: Option<std::path::PathBuf>,
 }
 
 impl Suite {
@@ -31,10 +33,18 @@ impl Suite {
             domain,
             lockstep,
             children: vec![],
+            log_dir: None,
         };
         for n in nodes {
             s.spawn(n);
         }
+        s
+    }
+
+    /// The suite with each node's output in `dir/NAME.log`.
+    pub fn start_logged(domain: u16, lockstep: bool, dir: &std::path::Path) -> Self {
+        let mut s = Self::start(domain, lockstep, &[]);
+        s.log_dir = Some(dir.to_path_buf());
         s
     }
 
@@ -54,11 +64,14 @@ impl Suite {
         for o in overrides {
             c.arg("-p").arg(o);
         }
-        let child = c
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("node starts");
+        let (out, err) = match &self.log_dir {
+            Some(dir) => {
+                let f = std::fs::File::create(dir.join(format!("{name}.log"))).unwrap();
+                (Stdio::from(f.try_clone().unwrap()), Stdio::from(f))
+            }
+            None => (Stdio::null(), Stdio::null()),
+        };
+        let child = c.stdout(out).stderr(err).spawn().expect("node starts");
         self.children.push((name.to_string(), child));
     }
 
