@@ -19,7 +19,7 @@ launch_scripts/setup_debian.sh "${python[@]}"
 cargo fetch --locked -q || { echo "error: prepare.sh: cargo could not fetch the workspace's crates (is crates.io reachable?)" >&2; exit 1; }
 if [ "$build" = true ]; then
   if [ ! -x target/release/pe_launch ]; then
-    echo "== building the suite (release; the first build takes about 8 minutes on 2 cores)"
+    echo "== building the suite (release; the first build takes about 5 minutes on 2 cores)"
   fi
   cargo build --release --locked -q -p pe_hybrid_nodes --bins
 fi

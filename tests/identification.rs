@@ -35,7 +35,13 @@ fn identifies_an_arm_that_is_not_the_model() {
                 e.key, e.value, e.ci95[0], e.ci95[1]
             )
         })
-        .chain(id.pam.notes.iter().chain(&id.arm.notes).cloned())
+        .chain(
+            id.pam
+                .notes
+                .iter()
+                .chain(&id.arm.notes)
+                .map(|n| format!("{n}\n")),
+        )
         .collect();
     println!("{report}");
     let within = |key: &str, truth: f64, rel: f64| {
@@ -314,7 +320,12 @@ fn runs_joined_with_a_jump_between_them_identify_the_arm() {
         .iter()
         .find(|e| e.key == "pam.force_scale")
         .unwrap();
+    println!(
+        "two runs joined: force scale {:.4} ({:.4} .. {:.4})",
+        scale.value, scale.ci95[0], scale.ci95[1]
+    );
     assert!((scale.value / 0.85 - 1.0).abs() <= 0.05, "{scale:?}");
+    assert!(scale.ci95[0] <= 0.85 && 0.85 <= scale.ci95[1], "{scale:?}");
     for (key, t, rel) in [
         ("arm.inertia", truth.arm.inertia, 0.03),
         ("arm.mgl", truth.mgl(), 0.03),

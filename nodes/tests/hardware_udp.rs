@@ -35,6 +35,8 @@ struct Setup {
     plant_file: &'static str,
     /// `sim`: the simulated arm in the bridge instead of the emulator (the reference).
     sim: bool,
+    /// Record the run with the recorder (into `Rig::bag`).
+    record: bool,
 }
 
 impl Setup {
@@ -47,6 +49,7 @@ impl Setup {
             bridge: vec![],
             plant_file: "plant_emulator.yaml",
             sim: false,
+            record: false,
         }
     }
 }
@@ -79,6 +82,11 @@ impl Rig {
             logs: 0,
             _turn: turn,
         };
+        if rig.setup.record {
+            rig.spawn("recorder");
+            // It subscribes before the run starts.
+            std::thread::sleep(Duration::from_secs(3));
+        }
         if !rig.setup.sim {
             rig.start_emulator();
         }
@@ -102,6 +110,11 @@ impl Rig {
             .open(self.dir.path().join(format!("{name}.log")))
             .map(Stdio::from)
             .unwrap_or_else(|_| Stdio::null())
+    }
+
+    /// The recorder's bag (with `record`).
+    fn bag(&self) -> PathBuf {
+        self.dir.path().join("bag")
     }
 
     fn emulator_log(&self) -> PathBuf {
@@ -152,6 +165,7 @@ impl Rig {
             "plant_bridge" => env!("CARGO_BIN_EXE_plant_bridge"),
             "pam_converter" => env!("CARGO_BIN_EXE_pam_converter"),
             "motor_stabilizer" => env!("CARGO_BIN_EXE_motor_stabilizer"),
+            "recorder" => env!("CARGO_BIN_EXE_recorder"),
             other => panic!("no node {other}"),
         };
         let mut c = ros(exe, self.setup.domain);
@@ -177,6 +191,10 @@ impl Rig {
             for p in &self.setup.bridge {
                 c.args(["-p", p]);
             }
+        }
+        if name == "recorder" {
+            c.args(["-p", &format!("output:={}", self.bag().display())]);
+            c.args(["-p", "progress_period:=60.0"]);
         }
         let child = c
             .stdout(Stdio::null())
@@ -848,4 +866,211 @@ fn udp_path_random_truncated_and_oversized_datagrams_never_crash_the_bridge_and_
         link(&stats, "foreign")
     );
     assert_eq!(stats["faults_latched"], 0, "{stats}");
+}
+
+/// What the bridge published, from a recorded bag: the joint states as (stamp [ns], angle,
+/// effort), and the PAM states' torque by stamp.
+struct Published {
+    states: Vec<(i64, f64, f64)>,
+    pam: std::collections::HashMap<i64, f64>,
+}
+
+fn published_torques(bag: &Path) -> Published {
+    use pe_hybrid_msgs::{JointState, PamState};
+    use pe_hybrid_nodes::bag::codec::{self, Kind};
+    let mut reader = pe_hybrid_nodes::bag::BagReader::open(bag).expect("the bag opens");
+    let (mut states, mut pam) = (vec![], std::collections::HashMap::new());
+    reader
+        .for_each(
+            |topics, m| match Kind::from_type_name(&topics[m.topic].type_name) {
+                Some(Kind::JointState) => {
+                    let js: JointState = codec::decode(&m.data).unwrap();
+                    states.push((js.header.stamp.to_nanos(), js.position[0], js.effort[0]));
+                }
+                Some(Kind::PamState) => {
+                    let p: PamState = codec::decode(&m.data).unwrap();
+                    pam.insert(p.header.stamp.to_nanos(), p.torque);
+                }
+                _ => {}
+            },
+        )
+        .unwrap();
+    Published { states, pam }
+}
+
+/// What the bridge publishes is what the emulated arm receives: step by step, the PAM torque
+/// (`PamState.torque`, from the load cell) against the torque the emulator's wire delivers,
+/// and `JointState.effort` against that plus the motor torque the joint received, within the
+/// A/D's half count. The run drives the PAM against eq. 11's limit (the excitation on an arm
+/// whose PAM is not the model's, then the swing-up, whose PAM pulls at the limit and then
+/// past theta_max). A load cell that read the muscle's force beyond what the wire can carry
+/// would differ here by tens of N m.
+#[test]
+#[ignore = "starts DDS participants and UDP sockets: run in a loopback-only network namespace (tests/run_all.sh)"]
+fn udp_path_the_published_torques_are_what_the_arm_receives() {
+    let mut setup = Setup::new(63);
+    setup.lockstep = true;
+    setup.record = true;
+    setup.emulator = vec!["--model".into(), params("arms/mismatched.yaml")];
+    let mut rig = Rig::start(setup);
+    let excite = rig.request(&["excite", "--duration", "20"]);
+    assert_eq!(excite["success"], true, "{excite}");
+    let up = rig.request(&["swing-up"]);
+    assert_eq!(up["success"], true, "{up}");
+    rig.stop_nodes();
+    let rows = rig.stop_emulator();
+    let Published { states, pam } = published_torques(&rig.bag());
+    assert!(states.len() > 3000, "only {} joint states", states.len());
+    // The stamps count from the bridge's first packet; find the board time of stamp 0 by
+    // matching the angles (the encoder's count against the true angle).
+    let by_time: std::collections::HashMap<i64, &Value> = rows
+        .iter()
+        .map(|r| (r["board_time_us"].as_i64().unwrap(), r))
+        .collect();
+    let count = std::f64::consts::TAU / 20000.0;
+    let offset = (0..2000i64)
+        .map(|k| k * 4000)
+        .find(|off| {
+            states.iter().take(500).all(|&(t, theta, _)| {
+                by_time
+                    .get(&(t / 1000 + off))
+                    .is_some_and(|r| (f(r, "theta") - theta).abs() <= count)
+            })
+        })
+        .expect("the bag's angles match the emulator's at one offset");
+    let half_count = 0.5 * 0.2 * 0.025 + 1e-9; // load cell: 0.2 N a count, r = 0.025 m
+    let truth = pe_hybrid::model::ModelParams::from_yaml(
+        &std::fs::read_to_string(params("arms/mismatched.yaml")).unwrap(),
+    )
+    .unwrap();
+    let limits = pe_hybrid::model::TorqueLimits::new(&truth.limits);
+    let map = pe_hybrid::model::PamMap::new(&truth.pam);
+    let (mut checked, mut at_limit, mut worst_pam, mut worst_effort) = (0, 0, 0.0f64, 0.0f64);
+    for &(t, _, effort) in &states {
+        let Some(r) = by_time.get(&(t / 1000 + offset)) else {
+            continue;
+        };
+        let Some(&torque) = pam.get(&t) else { continue };
+        let (true_pam, motor) = (f(r, "pam_torque_nm"), f(r, "motor_applied_nm"));
+        worst_pam = worst_pam.max((torque - true_pam).abs());
+        worst_effort = worst_effort.max((effort - (true_pam + motor)).abs());
+        // Where the muscle's force map would pull more than eq. 11 lets the wire carry
+        // (or anything at all past theta_max, where the wire is slack).
+        let (theta, pressure) = (f(r, "theta"), f(r, "pressure"));
+        let limit = limits.saturate(f64::INFINITY, theta).value;
+        if map.torque_at(pressure, theta).value > limit + 1.0 {
+            at_limit += 1;
+        }
+        checked += 1;
+    }
+    eprintln!(
+        "{checked} steps ({at_limit} with the PAM at eq. 11's limit): |PamState.torque - \
+         delivered| <= {worst_pam:.5} N m, |effort - (delivered + motor)| <= {worst_effort:.5} N m"
+    );
+    assert!(
+        checked as f64 > 0.95 * states.len() as f64,
+        "only {checked} steps joined"
+    );
+    assert!(
+        at_limit > 25,
+        "the PAM reached its limit in only {at_limit} steps"
+    );
+    assert!(worst_pam <= half_count, "PAM torque off by {worst_pam} N m");
+    assert!(
+        worst_effort <= half_count,
+        "effort off by {worst_effort} N m"
+    );
+
+    // The equation of motion fitted to these torques explains the motion, with the arm's
+    // true parameters.
+    let out = rig.dir.path().join("identified.yaml");
+    let run = Command::new(env!("CARGO_BIN_EXE_pe_identify"))
+        .arg(rig.bag())
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{log}");
+    let report: Value = serde_json::from_str(
+        &std::fs::read_to_string(rig.dir.path().join("identified.yaml.report.json")).unwrap(),
+    )
+    .unwrap();
+    let arm = &report["arm"];
+    let t = truth;
+    let rel = |a: f64, b: f64| (a / b - 1.0).abs();
+    eprintln!(
+        "equation of motion: R^2 {:.5}, I {:.4}, mu {:.4}, m g l {:.3} (true {}, {}, {:.3})",
+        f(arm, "explained"),
+        f(arm, "inertia"),
+        f(arm, "friction"),
+        f(arm, "mgl"),
+        t.arm.inertia,
+        t.arm.friction,
+        t.mgl()
+    );
+    assert!(f(arm, "explained") >= 0.99, "{log}");
+    assert!(rel(f(arm, "inertia"), t.arm.inertia) <= 0.03, "{log}");
+    assert!(rel(f(arm, "friction"), t.arm.friction) <= 0.03, "{log}");
+    assert!(rel(f(arm, "mgl"), t.mgl()) <= 0.03, "{log}");
+}
+
+/// A lab's identification, over the hardware path: `pe_request excite` on an arm that is
+/// not the model (params/arms/mismatched.yaml inside the emulator), recorded, with the
+/// board's A/D noise and quantization and a 2 ms transport delay; then `pe_identify` on the
+/// bag. The equation of motion fitted to the bridge's torques explains the motion (R^2 at
+/// least 0.99), and every estimate is within what the simulated path meets.
+#[test]
+#[ignore = "starts DDS participants and UDP sockets: run in a loopback-only network namespace (tests/run_all.sh)"]
+fn udp_path_an_excitation_run_identifies_an_arm_that_is_not_the_model() {
+    let mut setup = Setup::new(64);
+    setup.lockstep = true;
+    setup.record = true;
+    setup.emulator = [
+        "--model",
+        &params("arms/mismatched.yaml"),
+        "--adc-noise",
+        "2",
+        "--delay-ms",
+        "2",
+    ]
+    .map(String::from)
+    .to_vec();
+    let mut rig = Rig::start(setup);
+    let excite = rig.request(&["excite", "--duration", "40"]);
+    assert_eq!(excite["success"], true, "{excite}");
+    rig.stop_nodes();
+    rig.stop_emulator();
+    let out = rig.dir.path().join("identified.yaml");
+    let run = Command::new(env!("CARGO_BIN_EXE_pe_identify"))
+        .arg(rig.bag())
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&run.stderr);
+    eprintln!("{log}");
+    assert!(run.status.success(), "{log}");
+    let report: Value = serde_json::from_str(
+        &std::fs::read_to_string(rig.dir.path().join("identified.yaml.report.json")).unwrap(),
+    )
+    .unwrap();
+    let explained = f(&report["arm"], "explained");
+    assert!(explained >= 0.99, "R^2 {explained}: {log}");
+    let m = pe_hybrid::model::ModelParams::from_yaml(&std::fs::read_to_string(&out).unwrap())
+        .expect("the identified model loads");
+    let t = pe_hybrid::model::ModelParams::from_yaml(
+        &std::fs::read_to_string(params("arms/mismatched.yaml")).unwrap(),
+    )
+    .unwrap();
+    let rel = |a: f64, b: f64| (a / b - 1.0).abs();
+    assert!(rel(m.arm.inertia, t.arm.inertia) <= 0.03, "{log}");
+    assert!(rel(m.mgl(), t.mgl()) <= 0.03, "{log}");
+    assert!(rel(m.arm.friction, t.arm.friction) <= 0.15, "{log}");
+    assert!(rel(m.pam.force_scale, t.pam.force_scale) <= 0.05, "{log}");
+    assert!(
+        rel(m.valve.time_constant, t.valve.time_constant) <= 0.05,
+        "{log}"
+    );
+    assert!((m.pam.laxity - t.pam.laxity).abs() <= 0.001, "{log}");
 }

@@ -211,10 +211,36 @@ fn an_arm_that_never_moved_is_too_little_excitation_and_writes_nothing() {
     let out = dir.path().join("m.yaml");
     let (ok, log) = pe_identify(&[&a, Path::new("--out"), &out]);
     assert!(!ok);
-    // The first fit to fail is the PAM map's: at one angle, laxity, scale and offset are one.
+    // The arm's fit fails: a joint that never moved says nothing of its inertia. (At one
+    // angle the PAM map's scale and laxity are still told apart, by the fits' shape in
+    // pressure, once the offset, which is one with them there, is left out.)
     assert!(
-        log.contains("do not determine") && log.contains("pam.laxity"),
+        log.contains("do not determine") && log.contains("arm.inertia"),
         "{log}"
     );
     assert!(!out.exists() && !dir.path().join("m.yaml.report.json").exists());
+}
+
+/// A load cell that reads twice the wire's force (a wrong N per count, or a force the wire
+/// cannot carry): the equation of motion does not fit, and pe_identify says which signal
+/// disagrees.
+#[test]
+fn a_load_cell_reading_twice_the_force_is_named_as_what_disagrees() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("double");
+    let mut samples = run(25, false);
+    for s in &mut samples {
+        s.measured.force *= 2.0;
+        s.measured.pam_torque *= 2.0;
+    }
+    write_bag(&a, &samples, true);
+    let out = dir.path().join("m.yaml");
+    let (ok, log) = pe_identify(&[&a, Path::new("--out"), &out]);
+    assert!(!ok, "{log}");
+    assert!(log.contains("equation of motion"), "{log}");
+    assert!(
+        log.contains("exceeds what the pressure can give") && log.contains("fits at 0.50 times"),
+        "{log}"
+    );
+    assert!(!out.exists());
 }

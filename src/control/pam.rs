@@ -7,10 +7,12 @@
 //! plan moves to), it commands `P_k + (P_k+1 - P_k) / beta`, so the lagged pressure, and with
 //! it the torque, lands on the plan's next torque even while the contraction changes. At a
 //! fixed angle this is the pressure for the valve's target `tau_p + u1`. The PI loop compares
-//! the planned torque state `tau_p[k]` with the load cell's.
+//! the torque the plan's state `tau_p[k]` delivers at the measured angle, `sat(tau_p[k],
+//! theta)` (eq. 11), with the load cell's: the wire cannot carry more than eq. 11 allows,
+//! so a planned state above the limit is no error to integrate.
 
 use crate::model::pam::{ClampFlags, Clamped};
-use crate::model::{ModelParams, PamMap};
+use crate::model::{ModelParams, PamMap, TorqueLimits};
 use serde::{Deserialize, Serialize};
 
 /// PI gains of the torque loop.
@@ -65,6 +67,7 @@ pub struct PamDemand {
 #[derive(Debug, Clone)]
 pub struct PamController {
     map: PamMap,
+    limits: TorqueLimits,
     regulator: (f64, f64),
     gains: PamPiGains,
     time_constant: f64,
@@ -75,6 +78,7 @@ impl PamController {
     pub fn new(model: &ModelParams, gains: PamPiGains) -> Self {
         Self {
             map: PamMap::new(&model.pam),
+            limits: TorqueLimits::new(&model.limits),
             regulator: (model.pam.regulator_min, model.pam.regulator_max),
             gains,
             time_constant: model.valve.time_constant,
@@ -134,7 +138,8 @@ impl PamController {
             value: now.value + (next.value - now.value) / beta,
             flags: next.flags,
         };
-        let error = demand.torque - measured_torque;
+        let deliverable = self.limits.saturate(demand.torque, measured_angle).value;
+        let error = deliverable - measured_torque;
         let (lo, hi) = self.regulator;
         let candidate = (self.integral + self.gains.ki * error * dt)
             .clamp(-self.gains.integral_limit, self.gains.integral_limit);
@@ -215,6 +220,29 @@ mod tests {
             (with_pi - 30.0).abs() < 0.05,
             "PI should remove it: {with_pi}"
         );
+    }
+
+    /// The load cell cannot read more than eq. 11 lets the wire carry: a plan whose torque
+    /// state is above the limit (the arm moved on while the valve held its pressure), or
+    /// past theta_max where the wire is slack, leaves nothing for the integral.
+    #[test]
+    fn a_planned_torque_beyond_the_limit_is_not_integrated() {
+        let model = ModelParams::default();
+        let limits = TorqueLimits::new(&model.limits);
+        let mut c = PamController::new(&model, PamPiGains::default());
+        for (theta, planned) in [(1.2, 60.0), (1.7, 15.0)] {
+            let delivered = limits.saturate(planned, theta).value;
+            assert!(delivered < planned - 10.0);
+            for _ in 0..1000 {
+                let d = PamDemand {
+                    torque: planned,
+                    next_torque: planned,
+                    angle_step: 0.0,
+                };
+                c.next(&d, theta, delivered, model.dt);
+            }
+            assert_eq!(c.integral(), 0.0, "at {theta} rad");
+        }
     }
 
     #[test]

@@ -60,7 +60,7 @@ const SIGN_WIDTH: f64 = 0.05;
 /// The filtered regression of one motor delay: columns `[theta_ddot, theta_dot, -g_sign
 /// sin(theta), sgn(theta_dot)]`, right-hand side the torque. Each run of the record is
 /// filtered on its own, and `edge` rows at both ends of each are left out.
-fn regression(
+pub(super) fn regression(
     record: &Record,
     nominal: &ModelParams,
     settings: &IdentifySettings,
@@ -199,6 +199,7 @@ pub fn fit(
             hint: "check the signs and units of the motor torque, the load cell and the \
                    encoder, and that the commands are the ones the arm received"
                 .into(),
+            diagnosis: super::diagnose::arm_mismatch(record, nominal, settings),
         });
     }
     require_positive("arm.inertia", inertia, "the inertia")?;

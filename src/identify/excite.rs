@@ -7,15 +7,18 @@
 //!   for the PAM map). The hold is a PD law plus the nominal gravity torque and minus the
 //!   measured PAM torque, so the PAM's pull never throws the arm; a multisine is added on
 //!   top (0.3 to 4 Hz).
-//! - The PAM pressure alternates steps and ramps between pseudo-random levels in
-//!   `[pressure_min, pressure_max]`: steps for the valve's time constant, ramps and levels
-//!   for the force map across pressure.
+//! - The PAM pressure alternates steps and ramps between pseudo-random levels: steps for the
+//!   valve's time constant, ramps and levels for the force map across pressure. A level is
+//!   a share of the span from `pressure_min` to the pressure at which the model's PAM would
+//!   pull `limit_share` of eq. 11's limit at the set point (never above `pressure_max`):
+//!   above it the wire carries the limit, not eq. 2's force, and the load cell would say
+//!   nothing of the map.
 //!
 //! The motor command is clamped to `motor_limit`; the pressure never leaves its range.
 //! Everything is a pure function of time and the measured state, so a run is reproducible.
 
 use crate::model::params::{check_non_negative, check_positive, check_range};
-use crate::model::{ModelParams, ParamError};
+use crate::model::{ModelParams, PamMap, ParamError, TorqueLimits};
 use crate::plant::{Command, Measurement, Plant, PlantError};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -43,6 +46,8 @@ pub struct ExciteSettings {
     pub pressure_max: f64,
     /// How long each pressure step or ramp lasts [s].
     pub pressure_period: f64,
+    /// The highest level's torque, as a share of eq. 11's limit at the set point.
+    pub limit_share: f64,
     /// The motor command's bound [N m].
     pub motor_limit: f64,
     /// The levels' seed.
@@ -62,6 +67,7 @@ impl Default for ExciteSettings {
             pressure_min: 0.1,
             pressure_max: 0.45,
             pressure_period: 1.5,
+            limit_share: 0.9,
             motor_limit: 80.0,
             seed: 7,
         }
@@ -118,6 +124,13 @@ impl ExciteSettings {
             60.0,
             "in [0.1, 60] s",
         )?;
+        check_range(
+            "excite.limit_share",
+            self.limit_share,
+            0.1,
+            1.0,
+            "in [0.1, 1]",
+        )?;
         check_positive("excite.motor_limit", self.motor_limit)?;
         Ok(())
     }
@@ -129,6 +142,9 @@ pub struct Excitation {
     s: ExciteSettings,
     mgl: f64,
     gravity_sign: f64,
+    map: PamMap,
+    limits: TorqueLimits,
+    /// Each period's level, a share of the pressure span in [0, 1].
     levels: Vec<f64>,
     sines: Vec<(f64, f64)>,
 }
@@ -150,9 +166,7 @@ impl Excitation {
             state = state
                 .wrapping_mul(6364136223846793005)
                 .wrapping_add(1442695040888963407);
-            let u = (state >> 11) as f64 / (1u64 << 53) as f64;
-            levels
-                .push(settings.pressure_min + u * (settings.pressure_max - settings.pressure_min));
+            levels.push((state >> 11) as f64 / (1u64 << 53) as f64);
         }
         // Schroeder phases keep the multisine's peak low.
         let sines = (0..SINES)
@@ -165,6 +179,8 @@ impl Excitation {
             s: *settings,
             mgl: model.mgl(),
             gravity_sign: model.gravity_sign(),
+            map: PamMap::new(&model.pam),
+            limits: TorqueLimits::new(&model.limits),
             levels,
             sines,
         })
@@ -195,17 +211,30 @@ impl Excitation {
 
     /// The pressure command at time `t` [MPa]: period `i` of `pressure_period` holds level
     /// `i` when `i` is even; when it is odd it steps to level `i` and ramps from there to
-    /// level `i + 1`, which the next period holds.
+    /// level `i + 1`, which the next period holds. A level is a share of the span from
+    /// `pressure_min` to [`Excitation::pressure_cap`] at the set point.
     pub fn pressure(&self, t: f64) -> f64 {
         let x = (t / self.s.pressure_period).max(0.0);
         let i = (x.floor() as usize).min(self.levels.len() - 2);
         let frac = (x - i as f64).clamp(0.0, 1.0);
-        let p = if i.is_multiple_of(2) {
+        let u = if i.is_multiple_of(2) {
             self.levels[i]
         } else {
             self.levels[i] + frac * (self.levels[i + 1] - self.levels[i])
         };
-        p.clamp(self.s.pressure_min, self.s.pressure_max)
+        let lo = self.s.pressure_min;
+        let hi = self.pressure_cap(self.set_point(t).0).max(lo);
+        (lo + u * (hi - lo)).clamp(self.s.pressure_min, self.s.pressure_max)
+    }
+
+    /// The highest pressure at angle `theta` [MPa]: the model's pressure for `limit_share`
+    /// of eq. 11's limit there, at most `pressure_max`.
+    pub fn pressure_cap(&self, theta: f64) -> f64 {
+        let torque = self.s.limit_share * self.limits.saturate(f64::INFINITY, theta).value;
+        self.map
+            .pressure_for_torque(torque, theta)
+            .value
+            .min(self.s.pressure_max)
     }
 
     /// The multisine at time `t` [N m] (faded in and out with the set point's chirp).
@@ -296,6 +325,29 @@ mod tests {
         }
     }
 
+    /// Every pressure keeps the model's PAM inside eq. 11's limit at the set point, and the
+    /// levels still span most of what is allowed there.
+    #[test]
+    fn the_pressure_stays_under_the_torque_limit() {
+        let m = ModelParams::default();
+        let s = ExciteSettings::default();
+        let e = Excitation::new(&s, &m).unwrap();
+        let (map, limits) = (PamMap::new(&m.pam), TorqueLimits::new(&m.limits));
+        let mut highest: f64 = 0.0;
+        for k in 0..e.steps(0.004) {
+            let t = k as f64 * 0.004;
+            let theta = e.set_point(t).0;
+            let torque = map.torque_at(e.pressure(t), theta).value;
+            let limit = limits.saturate(f64::INFINITY, theta).value;
+            assert!(torque <= s.limit_share * limit + 1e-6, "{torque} at {t}");
+            highest = highest.max(torque / limit);
+        }
+        assert!(
+            highest > 0.8 * s.limit_share,
+            "the levels reach only {highest}"
+        );
+    }
+
     #[test]
     fn the_pressure_steps_and_ramps() {
         let m = ModelParams::default();
@@ -303,12 +355,16 @@ mod tests {
         let e = Excitation::new(&s, &m).unwrap();
         let dt = 0.004;
         let jumps = (1..e.steps(dt))
-            .filter(|&k| (e.pressure(k as f64 * dt) - e.pressure((k - 1) as f64 * dt)).abs() > 0.02)
+            .filter(|&k| {
+                (e.pressure(k as f64 * dt) - e.pressure((k - 1) as f64 * dt)).abs() > 0.005
+            })
             .count();
-        // A step at the start of every odd period (a few levels may come out close).
+        // A step at the start of every odd period (a few levels may come out close), and
+        // nothing else as fast: a ramp, or the set point moving the span, changes the
+        // pressure by far less than 0.005 MPa a period.
         let periods = (s.duration / s.pressure_period) as usize;
         assert!(
-            jumps >= periods / 2 - 5,
+            jumps >= periods / 2 - 5 && jumps <= periods / 2 + 1,
             "{jumps} steps in {periods} periods"
         );
     }

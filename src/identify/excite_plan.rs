@@ -12,11 +12,10 @@
 //! torque, plus the multisine. The PAM's planned torque
 //! is what the nominal map gives for the experiment's pressure profile, lagged by the
 //! nominal valve, at the set point; the pressure converter turns it back into (about) that
-//! pressure profile. It is not held inside the torque limit of eq. 11: the load cell
-//! measures the wire's force whatever the limit, and the map needs the pressures above
-//! it (inside the limit they span only 0.1 to about 0.26 MPa at the centre, and the fit
-//! of laxity, scale and stiffness is then poorly conditioned). The motor law subtracts the
-//! measured PAM torque, so the arm is held whatever the PAM delivers.
+//! pressure profile. The experiment keeps it under eq. 11's limit at the set point (the
+//! load cell reads the wire's tension, which the limit caps, and a capped row says nothing
+//! of the map). The motor law subtracts the measured PAM torque, so the arm is held
+//! whatever the PAM delivers.
 
 use super::excite::Excitation;
 use crate::model::{valve, ModelParams, PamMap};

@@ -11,6 +11,7 @@
 //!   ramps) that gives the fits what they need.
 
 pub mod arm_fit;
+pub mod diagnose;
 pub mod excite;
 pub mod excite_plan;
 pub mod filter;
@@ -58,15 +59,18 @@ pub enum IdentifyError {
     /// The fitted equation explains too little of what was measured.
     #[error(
         "{what}: the fit explains only {:.1} % of the measured variation (at least {:.0} % \
-         expected): {hint}",
+         expected): {hint}{}",
         explained * 100.0,
-        needed * 100.0
+        needed * 100.0,
+        diagnosis.iter().map(|d| format!("\n  - {d}")).collect::<String>()
     )]
     PoorFit {
         what: String,
         explained: f64,
         needed: f64,
         hint: String,
+        /// What disagrees with the motion, each a sentence (`diagnose`).
+        diagnosis: Vec<String>,
     },
     /// An iterative fit that did not settle.
     #[error("{0}: the fit did not converge")]
@@ -282,6 +286,9 @@ pub struct IdentifySettings {
     pub cutoff_hz: f64,
     /// The PAM fit uses rows with at least this wire force [N] (a slack wire says nothing).
     pub min_force: f64,
+    /// The PAM fit leaves out rows whose torque from the load cell is within this much of
+    /// eq. 11's limit [N m]: there the wire carries the limit, not eq. 2's force.
+    pub limit_margin: f64,
     /// The longest latency of a command path tried (valve and motor), in periods.
     pub max_delay: usize,
 }
@@ -291,6 +298,7 @@ impl Default for IdentifySettings {
         Self {
             cutoff_hz: 10.0,
             min_force: 50.0,
+            limit_margin: 1.0,
             max_delay: 3,
         }
     }
@@ -312,6 +320,12 @@ impl IdentifySettings {
             return Err(IdentifyError::BadRecord(format!(
                 "`min_force` = {} must be finite and >= 0 N",
                 self.min_force
+            )));
+        }
+        if !(self.limit_margin.is_finite() && self.limit_margin >= 0.0) {
+            return Err(IdentifyError::BadRecord(format!(
+                "`limit_margin` = {} must be finite and >= 0 N m",
+                self.limit_margin
             )));
         }
         if self.max_delay > 50 {
@@ -345,9 +359,13 @@ pub fn identify(
 ) -> Result<Identified, IdentifyError> {
     record.check()?;
     settings.validate(record.dt)?;
-    let pam = pam_fit::fit(record, nominal, settings)?;
+    // The valve first: the PAM map is fitted against its response where it holds. Its
+    // failure is reported after the map's and the arm's, which name what a run lacks.
+    let valve = valve_fit::fit(record, nominal, settings);
+    let pressure = pam_fit::Regressor::choose(record, settings, valve.as_ref().ok());
+    let pam = pam_fit::fit(record, nominal, settings, &pressure)?;
     let arm = arm_fit::fit(record, nominal, settings)?;
-    let valve = valve_fit::fit(record, nominal, settings)?;
+    let valve = valve?;
     let mut model = *nominal;
     pam.apply(&mut model);
     arm.apply(&mut model);

@@ -8,17 +8,22 @@
 //!
 //! with the fits `f_l`, `f_u` of the nominal model kept (they are the muscle type's data
 //! sheet; `s` is how this muscle differs). Nonlinear least squares by Gauss-Newton, each
-//! step solved by the SVD, with step halving. The measured force is used inside `a*`, so
-//! each row is explicit. The measured pressure is low-passed (zero phase) first: its noise
-//! would otherwise bias the estimates, as noise in a regressor does. Rows with a slack wire, or a contraction outside the fits' range,
-//! carry no information on the map and are left out (the selection is redone as the
-//! estimate moves). A pressure offset or a tendon spring that the data do not call for (its
-//! interval contains zero; for the offset, also one under [`MIN_OFFSET`]) is dropped, and
-//! the fit repeated without it.
+//! step solved by the SVD, with step halving. Each row is an output error: the model's
+//! force, the implicit equation solved row by row, against the load cell's. No regressor
+//! carries a sensor's noise, which would bias the estimates: the force inside `a*` is the
+//! model's, and the pressure is the valve model's response to the commands where that
+//! model explains the measurement ([`Regressor`]). Rows with a slack wire,
+//! a contraction outside the fits' range, or a wire at eq. 11's torque limit carry no
+//! information on the map and are left out (the contraction's selection is redone as the
+//! estimate moves). The fit is made with and without each of the tendon spring and the
+//! pressure offset, and the structure the data call for is kept (`select_structure`): a
+//! spring or an offset whose interval contains zero (for the offset, also one under
+//! [`MIN_OFFSET`]) is not.
 
 use super::filter::zero_phase_lowpass;
+use super::valve_fit::ValveFit;
 use super::{lsq, require_positive, Estimate, IdentifyError, IdentifySettings, Record};
-use crate::model::ModelParams;
+use crate::model::{ModelParams, TorqueLimits};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
@@ -52,6 +57,76 @@ impl PamFit {
     }
 }
 
+/// The pressure the map is fitted against, row by row, and where it came from.
+#[derive(Debug, Clone)]
+pub struct Regressor {
+    pub values: Vec<f64>,
+    /// For the valve model's response: its derivative in C, row by row, and C's variance.
+    /// The map's estimates inherit C's error through it, and their covariance says so.
+    pub sensitivity: Option<(Vec<f64>, f64)>,
+    pub note: String,
+}
+
+impl Regressor {
+    /// The pressure regressor. Its noise would bias the fit (errors in variables, made much
+    /// worse by the four parameters' correlation where the pressure's span is narrow), so:
+    /// when the valve model explains the measured pressure to its sensor noise (its
+    /// response to the commands departs from the measurement by at most twice the
+    /// departure's white part), that response, which carries no sensor noise; otherwise the
+    /// measurement low-passed at `cutoff_hz`, forward and backward.
+    pub fn choose(record: &Record, settings: &IdentifySettings, valve: Option<&ValveFit>) -> Self {
+        let Some(valve) = valve else {
+            return Self::filtered(
+                record,
+                settings,
+                "the valve model could not be fitted".into(),
+            );
+        };
+        let (simulated, d_dc) =
+            super::valve_fit::simulated(record, valve.time_constant, valve.delay);
+        let (rms, white) = super::valve_fit::mismatch(record, &simulated);
+        if white > 0.0 && rms <= 2.0 * white {
+            let c_std = valve.estimates.first().map_or(0.0, |e| e.std);
+            return Self {
+                values: simulated,
+                sensitivity: Some((d_dc, c_std * c_std)),
+                note: format!(
+                    "pressure: the valve model's response to the commands (it departs from \
+                     the measurement by {rms:.2e} MPa RMS, the sensor's noise)"
+                ),
+            };
+        }
+        Self::filtered(
+            record,
+            settings,
+            format!(
+                "the valve model departs from it by {rms:.2e} MPa RMS, more than its noise of \
+                 {white:.2e}"
+            ),
+        )
+    }
+
+    /// The measurement low-passed; `why` the valve model's response is not used.
+    fn filtered(record: &Record, settings: &IdentifySettings, why: String) -> Self {
+        let mut values = Vec::with_capacity(record.len());
+        for (from, to) in record.spans() {
+            values.extend(zero_phase_lowpass(
+                &record.pressure[from..to],
+                settings.cutoff_hz,
+                1.0 / record.dt,
+            ));
+        }
+        Self {
+            values,
+            sensitivity: None,
+            note: format!(
+                "pressure: the measurement low-passed at {} Hz ({why})",
+                settings.cutoff_hz
+            ),
+        }
+    }
+}
+
 /// Which of `[s, sigma, kappa = 1/k, p0]` are free.
 #[derive(Debug, Clone, Copy)]
 struct Free {
@@ -64,10 +139,15 @@ struct Solution {
     fit: lsq::LinearFit,
     names: Vec<&'static str>,
     rows: usize,
+    /// The residuals' integrated autocorrelation.
+    inflation: f64,
 }
 
 /// Gauss-Newton iterations before the fit gives up.
 const MAX_ITERATIONS: usize = 50;
+
+/// Fixed-point steps for the model's force inside `a*`.
+const FORCE_ITERATIONS: usize = 6;
 
 /// The smallest pressure offset worth a parameter [MPa]: a third of a percent of the
 /// regulator's range, about the pressure sensor's noise. A smaller one that the fit calls
@@ -86,45 +166,14 @@ pub fn fit(
     record: &Record,
     nominal: &ModelParams,
     settings: &IdentifySettings,
+    pressure: &Regressor,
 ) -> Result<PamFit, IdentifyError> {
-    let mut notes = vec![];
-    let mut free = Free {
-        compliance: true,
-        offset: true,
+    let mut notes = vec![pressure.note.clone()];
+    let sol = select_structure(record, nominal, settings, pressure, &mut notes)?;
+    let free = Free {
+        compliance: sol.names.contains(&"pam.tendon_compliance"),
+        offset: sol.names.contains(&"pam.pressure_offset"),
     };
-    let mut sol = solve(record, nominal, settings, free)?;
-    loop {
-        let idx = |name: &str| sol.names.iter().position(|n| *n == name);
-        let mut changed = false;
-        if let Some(i) = idx("pam.pressure_offset") {
-            let (v, s) = (sol.q[3], sol.fit.std(i));
-            if v.abs() < (lsq::Z95 * s).max(MIN_OFFSET) {
-                notes.push(format!(
-                    "pressure offset {v:.4} +- {:.4} MPa is not significant, or under \
-                     {MIN_OFFSET} MPa: none fitted",
-                    lsq::Z95 * s
-                ));
-                free.offset = false;
-                changed = true;
-            }
-        }
-        if let Some(i) = idx("pam.tendon_compliance") {
-            let (v, s) = (sol.q[2], sol.fit.std(i));
-            if v < lsq::Z95 * s {
-                notes.push(format!(
-                    "tendon compliance {v:.3e} +- {:.3e} per N is not significantly above 0: \
-                     an inextensible wire",
-                    lsq::Z95 * s
-                ));
-                free.compliance = false;
-                changed = true;
-            }
-        }
-        if !changed {
-            break;
-        }
-        sol = solve(record, nominal, settings, free)?;
-    }
     let [s, sigma, kappa, p0] = sol.q;
     require_positive("pam.force_scale", s, "the force scale")?;
     let std_of = |name: &str| {
@@ -180,7 +229,7 @@ pub fn fit(
             nominal.pam.pressure_offset,
         ));
     }
-    let inflation = lsq::integrated_autocorrelation(sol.fit.residuals.as_slice());
+    let inflation = sol.inflation;
     Ok(PamFit {
         force_scale: s,
         laxity: sigma,
@@ -192,6 +241,89 @@ pub fn fit(
         notes,
         estimates,
     })
+}
+
+/// Fits the map with and without each of the tendon compliance and the pressure offset,
+/// and keeps the structure the data call for: among the fits whose free parameters are all
+/// significant (a compliance above 0, an offset of at least [`MIN_OFFSET`], beyond their
+/// 95 % intervals), the one with the lowest Bayesian information criterion. The two are
+/// hard to tell apart where the pressure's span is narrow (inside eq. 11's limit), and
+/// dropping first whichever is insignificant in the full fit can keep the wrong one. (The
+/// rows are not corrupted by the residuals' autocorrelation here: a structure that misfits
+/// leaves residuals more alike, and would gain by it.)
+fn select_structure(
+    record: &Record,
+    nominal: &ModelParams,
+    settings: &IdentifySettings,
+    pressure: &Regressor,
+    notes: &mut Vec<String>,
+) -> Result<Solution, IdentifyError> {
+    let mut best: Option<(f64, Solution)> = None;
+    let mut first_error = None;
+    for compliance in [true, false] {
+        for offset in [true, false] {
+            let free = Free { compliance, offset };
+            let sol = match solve(record, nominal, settings, pressure, free) {
+                Ok(sol) => sol,
+                Err(e) => {
+                    first_error.get_or_insert(e);
+                    continue;
+                }
+            };
+            if let Some(why) = insignificant(&sol) {
+                notes.push(why);
+                continue;
+            }
+            let n = sol.rows as f64;
+            let k = sol.names.len() as f64;
+            let bic = n * (sol.fit.residual_std.powi(2)).ln() + k * n.ln();
+            if best.as_ref().is_none_or(|(b, _)| bic < *b) {
+                best = Some((bic, sol));
+            }
+        }
+    }
+    let Some((_, sol)) = best else {
+        return Err(first_error.unwrap_or_else(|| {
+            IdentifyError::NoConvergence("PAM map: no structure could be fitted".into())
+        }));
+    };
+    for (name, what) in [
+        (
+            "pam.tendon_compliance",
+            "no tendon spring: an inextensible wire",
+        ),
+        ("pam.pressure_offset", "no pressure offset"),
+    ] {
+        if !sol.names.contains(&name) {
+            notes.push(format!("{what} (the data call for none)"));
+        }
+    }
+    Ok(sol)
+}
+
+/// Why a fit's tendon compliance or pressure offset is not worth its parameter, if it is not.
+fn insignificant(sol: &Solution) -> Option<String> {
+    let idx = |name: &str| sol.names.iter().position(|n| *n == name);
+    if let Some(i) = idx("pam.pressure_offset") {
+        let (v, s) = (sol.q[3], sol.fit.std(i));
+        if v.abs() < (lsq::Z95 * s).max(MIN_OFFSET) {
+            return Some(format!(
+                "pressure offset {v:.4} +- {:.4} MPa is not significant, or under \
+                 {MIN_OFFSET} MPa",
+                lsq::Z95 * s
+            ));
+        }
+    }
+    if let Some(i) = idx("pam.tendon_compliance") {
+        let (v, s) = (sol.q[2], sol.fit.std(i));
+        if v < lsq::Z95 * s {
+            return Some(format!(
+                "tendon compliance {v:.3e} +- {:.3e} per N is not significantly above 0",
+                lsq::Z95 * s
+            ));
+        }
+    }
+    None
 }
 
 /// The nominal map's `A(a) = (f_u - f_l) / (P_u - P_l)`, `B(a)`, and their slopes.
@@ -213,6 +345,7 @@ fn solve(
     record: &Record,
     nominal: &ModelParams,
     settings: &IdentifySettings,
+    regressor: &Regressor,
     free: Free,
 ) -> Result<Solution, IdentifyError> {
     let p = &nominal.pam;
@@ -235,62 +368,80 @@ fn solve(
     if free.offset {
         names.push(NAMES[3]);
     }
-    // The pressure is a regressor: its noise would bias the fit (errors in variables, made
-    // worse by the parameters' correlation). The true pressure is slow (the valve's lag),
-    // so a zero-phase low-pass removes most of the noise and leaves the signal.
-    let mut pressure = Vec::with_capacity(record.len());
-    for (from, to) in record.spans() {
-        pressure.extend(zero_phase_lowpass(
-            &record.pressure[from..to],
-            settings.cutoff_hz,
-            1.0 / record.dt,
-        ));
-    }
+    let pressure = &regressor.values;
     let margin = 0.002;
     let (amin, amax) = (p.alpha_min + margin, p.alpha_max - margin);
+    let limits = TorqueLimits::new(&nominal.limits);
+    // Rows where the wire carries eq. 11's limit (or is slack past theta_max) say nothing
+    // of eq. 2: the limit, not the map, set the force.
+    let free_of_limit: Vec<bool> = record
+        .force
+        .iter()
+        .zip(&record.theta)
+        .map(|(&f, &theta)| {
+            theta < nominal.limits.theta_max
+                && p.pulley_radius * f < limits.tau_max(theta) - settings.limit_margin
+        })
+        .collect();
     // Residuals and Jacobian at q, over the rows whose contraction is in range.
     let build = |q: &[f64; 4]| {
         let [s, sigma, kappa, p0] = *q;
         let mut rows_j: Vec<f64> = vec![];
         let mut rows_r: Vec<f64> = vec![];
+        // Each used row's index and dF/dP.
+        let mut rows_p: Vec<(usize, f64)> = vec![];
         for (k, &f) in record.force.iter().enumerate() {
-            if f < settings.min_force {
+            if f < settings.min_force || !free_of_limit[k] {
                 continue;
             }
-            let a = (p.pulley_radius * record.theta[k] - sigma) / p.rest_length + kappa * f;
+            let a0 = (p.pulley_radius * record.theta[k] - sigma) / p.rest_length;
+            let pr = pressure[k] - p0;
+            // The model's own force F = s g(a0 + kappa F), by fixed-point iteration from the
+            // measured one (kappa s dg/da is a few percent, so each step gains a digit and
+            // more). With the load cell's reading inside a* instead, its noise would be in
+            // a regressor, and bias the fit.
+            let mut force = f;
+            for _ in 0..FORCE_ITERATIONS {
+                let (aa, bb, _, _) = map_terms(nominal, a0 + kappa * force);
+                force = s * (aa * pr + bb);
+            }
+            let a = a0 + kappa * force;
             if !(amin..=amax).contains(&a) {
                 continue;
             }
             let (aa, bb, da, db) = map_terms(nominal, a);
-            let pr = pressure[k] - p0;
             let g = aa * pr + bb;
             let ga = da * pr + db;
+            // dF/dq of the implicit F: the explicit derivative over 1 - s kappa dg/da.
+            let d = 1.0 / (1.0 - s * kappa * ga);
             rows_r.push(f - s * g);
-            rows_j.push(g);
-            rows_j.push(-s * ga / p.rest_length);
+            rows_p.push((k, s * aa * d));
+            rows_j.push(g * d);
+            rows_j.push(-s * ga / p.rest_length * d);
             if free.compliance {
-                rows_j.push(s * ga * f);
+                rows_j.push(s * ga * s * g * d);
             }
             if free.offset {
-                rows_j.push(-s * aa);
+                rows_j.push(-s * aa * d);
             }
         }
         let n = rows_r.len();
         (
             DMatrix::from_row_slice(n, names.len(), &rows_j),
             DVector::from_vec(rows_r),
+            rows_p,
         )
     };
     let min_rows = 200;
     let mut converged = false;
     for _ in 0..MAX_ITERATIONS {
-        let (j, r) = build(&q);
+        let (j, r, _) = build(&q);
         if r.len() < min_rows {
             return Err(IdentifyError::TooFewSamples {
                 what: format!(
-                    "PAM map (rows with a wire force of {} N or more and a contraction in \
-                     the fits' range)",
-                    settings.min_force
+                    "PAM map (rows with a wire force of {} N or more, {} N m or more under \
+                     eq. 11's limit, and a contraction in the fits' range)",
+                    settings.min_force, settings.limit_margin
                 ),
                 have: r.len(),
                 need: min_rows,
@@ -313,7 +464,7 @@ fn solve(
                     c += 1;
                 }
             }
-            let (_, rt) = build(&trial);
+            let (_, rt, _) = build(&trial);
             if rt.len() >= min_rows && rt.norm_squared() / (rt.len() as f64) <= ssr {
                 accepted = Some(trial);
                 break;
@@ -327,7 +478,7 @@ fn solve(
         };
         let moved = (0..4).any(|i| (next[i] - q[i]).abs() > 1e-10 * (1.0 + q[i].abs()));
         q = next;
-        let (_, r2) = build(&q);
+        let (_, r2, _) = build(&q);
         let new_ssr = r2.norm_squared() / r2.len().max(1) as f64;
         if !moved || ssr - new_ssr <= 1e-10 * ssr {
             converged = true;
@@ -341,10 +492,17 @@ fn solve(
             q[0], q[1], q[2], q[3]
         )));
     }
-    // The covariance at the solution, inflated by the residuals' correlation.
-    let (j, r) = build(&q);
+    // The covariance at the solution, inflated by the residuals' correlation, plus what the
+    // pressure regressor's error in C brings: a change dC moves the fit by v dC, with v the
+    // least-squares answer to the rows' dF/dC.
+    let (j, r, rows_p) = build(&q);
     let inflation = lsq::integrated_autocorrelation(r.as_slice());
     let mut fit = lsq::solve("PAM map", &j, &r, &names, inflation)?;
+    if let Some((dp_dc, var_c)) = &regressor.sensitivity {
+        let df_dc = DVector::from_iterator(rows_p.len(), rows_p.iter().map(|&(k, g)| g * dp_dc[k]));
+        let v = lsq::solve("PAM map", &j, &df_dc, &names, 1.0)?.x;
+        fit.covariance += &v * v.transpose() * *var_c;
+    }
     // The residuals at q (the step from q is ~0 at convergence).
     fit.residuals = r.clone();
     fit.residual_std = (r.norm_squared() / (r.len() - names.len()) as f64).sqrt();
@@ -353,5 +511,6 @@ fn solve(
         fit,
         names,
         rows: r.len(),
+        inflation,
     })
 }

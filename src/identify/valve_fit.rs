@@ -73,6 +73,73 @@ fn response(record: &Record, c: f64, delay: usize) -> (Vec<f64>, Vec<f64>) {
     (r, j)
 }
 
+/// The valve's response to the record's commands, row by row (the rows before `delay` in
+/// each run keep their measurement), and its derivative with respect to C. Each run starts
+/// from the initial pressure that fits its measurement best: the response is `a^j P_0`
+/// plus the response from 0, so the least-squares `P_0` averages the sensor's noise over
+/// the first time constants, where one measured sample would carry it through them.
+pub fn simulated(record: &Record, c: f64, delay: usize) -> (Vec<f64>, Vec<f64>) {
+    let a = (-record.dt / c).exp();
+    let da_dc = a * record.dt / (c * c);
+    let mut out = record.pressure.clone();
+    let mut d_dc = vec![0.0; record.len()];
+    for (from, to) in record.spans() {
+        if to <= from + delay {
+            continue;
+        }
+        // The response from 0, and the initial pressure's least-squares fit.
+        let (mut zero, mut decay) = (0.0, 1.0);
+        let (mut num, mut den) = (0.0, 0.0);
+        let commands = &record.pressure_command[from..to - delay];
+        let measured = &record.pressure[from + delay..to];
+        for ((o, &p), &u) in out[from + delay..to].iter_mut().zip(measured).zip(commands) {
+            *o = zero;
+            num += decay * (p - zero);
+            den += decay * decay;
+            zero = a * zero + (1.0 - a) * u;
+            decay *= a;
+        }
+        let p0 = num / den;
+        let (mut decay, mut g) = (1.0, 0.0);
+        for k in from + delay..to {
+            out[k] += decay * p0;
+            d_dc[k] = g;
+            // d/dC of a p + (1 - a) u is (p - u) da/dC, with p's own derivative carried.
+            g = a * g + (out[k] - record.pressure_command[k - delay]) * da_dc;
+            decay *= a;
+        }
+    }
+    (out, d_dc)
+}
+
+/// How the measured pressure departs from the valve model's response: the RMS of the
+/// difference, and the RMS of its white part (from its first differences, which slow model
+/// error hardly changes) [MPa]. Each run's first [`SETTLE`] periods are left out.
+pub fn mismatch(record: &Record, simulated: &[f64]) -> (f64, f64) {
+    let (mut sum, mut diff, mut n, mut nd) = (0.0, 0.0, 0usize, 0usize);
+    for (from, to) in record.spans() {
+        let mut last = None;
+        let settled = (from + SETTLE).min(to)..to;
+        for (p, s) in record.pressure[settled.clone()]
+            .iter()
+            .zip(&simulated[settled])
+        {
+            let e = p - s;
+            sum += e * e;
+            n += 1;
+            if let Some(l) = last {
+                diff += (e - l) * (e - l);
+                nd += 1;
+            }
+            last = Some(e);
+        }
+    }
+    (
+        (sum / n.max(1) as f64).sqrt(),
+        (diff / (2 * nd.max(1)) as f64).sqrt(),
+    )
+}
+
 /// Fits C; see the module documentation.
 pub fn fit(
     record: &Record,

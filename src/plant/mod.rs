@@ -41,7 +41,7 @@ pub struct Measurement {
     pub pressure_command: f64,
     /// Wire force [N] (load cell).
     pub force: f64,
-    /// PAM torque delivered to the joint [N m].
+    /// PAM torque delivered to the joint [N m]: r times the load cell's force.
     pub pam_torque: f64,
     /// Motor torque applied [N m] (after the motor limit).
     pub motor_torque: f64,

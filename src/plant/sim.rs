@@ -2,6 +2,11 @@
 //! constant C, force from eq. 2 at alpha*, torque r F limited as in eq. 11), the motor with
 //! its limit, gravity and friction.
 //!
+//! The wire is the only path from the muscle to the joint, so its tension is the delivered
+//! torque over the pulley radius: eq. 2's force capped where eq. 11 caps the torque, and 0
+//! (slack) at or beyond theta_max. The load cell reads that tension, as a load cell in a
+//! real wire does; it can never read more than the joint receives (docs/model.md §5).
+//!
 //! Integration: classical Runge-Kutta 4 on `(theta, theta_dot, pressure)` with the commands
 //! held over the sample (zero-order hold, as the real regulator and current driver see
 //! them), over `substeps` sub-steps per call. RK4 because the dynamics are smooth between
@@ -159,15 +164,30 @@ impl SimPlant {
         (self.theta, self.theta_dot, self.pressure)
     }
 
-    /// The delivered PAM torque and the wire force at a pressure and angle.
-    fn pam_output(&self, pressure: f64, theta: f64) -> (f64, f64) {
+    /// The delivered PAM torque at a pressure and angle: eq. 2's force on the pulley,
+    /// limited as eq. 11 says.
+    fn pam_torque_at(&self, pressure: f64, theta: f64) -> f64 {
         let f = self.pam.force_at(pressure, theta).value;
-        (
-            self.limits
-                .saturate(self.pam.params().pulley_radius * f, theta)
-                .value,
-            f,
-        )
+        self.limits
+            .saturate(self.pam.params().pulley_radius * f, theta)
+            .value
+    }
+
+    /// The PAM torque delivered to the joint now [N m] (true, noise-free).
+    pub fn pam_torque(&self) -> f64 {
+        self.pam_torque_at(self.pressure, self.theta)
+    }
+
+    /// The wire's tension now [N] (true, noise-free): the delivered torque over the pulley
+    /// radius. What a load cell in the wire reads.
+    pub fn wire_force(&self) -> f64 {
+        self.pam_torque() / self.pam.params().pulley_radius
+    }
+
+    /// The command in force, as applied: the pressure clamped to the regulator's range,
+    /// the motor torque to `motor_limit`.
+    pub fn applied(&self) -> Command {
+        self.command
     }
 
     fn derivative(&self, s: [f64; 3]) -> [f64; 3] {
@@ -176,7 +196,7 @@ impl SimPlant {
         if self.locked.is_some() {
             return [0.0, 0.0, p_dot];
         }
-        let (tau_pam, _) = self.pam_output(pressure, theta);
+        let tau_pam = self.pam_torque_at(pressure, theta);
         let a = &self.model.arm;
         let accel = (tau_pam + self.command.motor_torque + self.external - a.friction * theta_dot
             + self.model.gravity_sign() * self.model.mgl() * theta.sin())
@@ -198,7 +218,7 @@ impl SimPlant {
 impl Plant for SimPlant {
     fn read(&mut self) -> Result<Measurement, PlantError> {
         let n = self.config.noise;
-        let (_, force) = self.pam_output(self.pressure, self.theta);
+        let force = self.wire_force();
         let mut noisy = |std: f64| {
             if std > 0.0 {
                 std * self.noise.sample()
@@ -218,7 +238,8 @@ impl Plant for SimPlant {
             pressure: pressure_meas,
             pressure_command: self.command.pressure,
             force: force_meas,
-            pam_torque: self.limits.saturate(r * force_meas, self.theta).value,
+            // From the load cell, as the hardware bridge computes it.
+            pam_torque: r * force_meas,
             motor_torque: self.command.motor_torque,
             contraction: self.pam.contraction(self.theta),
         })
@@ -321,6 +342,67 @@ mod tests {
             assert!(
                 checked > 100,
                 "only {checked} points inside the valid range"
+            );
+        }
+    }
+
+    /// The load cell reads the tension that moves the arm: r F is the delivered torque
+    /// (never more than eq. 11 allows, 0 beyond theta_max), at every pressure and angle,
+    /// with a rigid wire and with laxity and a tendon spring.
+    #[test]
+    fn the_load_cell_reads_the_torque_the_joint_receives() {
+        for model in [ModelParams::default(), elastic_model()] {
+            let limits = TorqueLimits::new(&model.limits);
+            let r = model.pam.pulley_radius;
+            let mut capped = 0;
+            for i in 0..=40 {
+                let theta = -0.5 + 2.5 * i as f64 / 40.0;
+                for j in 0..=12 {
+                    let pressure = model.pam.regulator_max * j as f64 / 12.0;
+                    let mut plant = SimPlant::new(&model, &SimConfig::default());
+                    plant.set_state(theta, 0.0, pressure);
+                    let m = plant.read().unwrap();
+                    let delivered = plant.pam_torque();
+                    assert!((r * m.force - delivered).abs() < 1e-9, "{theta} {pressure}");
+                    assert!((m.pam_torque - delivered).abs() < 1e-9);
+                    let limit = if theta >= model.limits.theta_max {
+                        0.0
+                    } else {
+                        limits.tau_max(theta)
+                    };
+                    assert!(m.pam_torque <= limit + 1e-9, "{theta} {pressure}: {m:?}");
+                    let map = PamMap::new(&model.pam).torque_at(pressure, theta).value;
+                    if map > limit + 1e-6 {
+                        capped += 1;
+                    }
+                }
+            }
+            assert!(capped > 50, "only {capped} points beyond the limit");
+        }
+    }
+
+    /// What the load cell reads is what accelerates the arm: a locked-then-released arm's
+    /// first acceleration equals (r F + motor - friction - gravity) / I from the readings.
+    #[test]
+    fn the_measured_torques_explain_the_acceleration() {
+        let model = ModelParams::default();
+        for (theta, pressure) in [(0.8, 0.45), (0.3, 0.1), (1.2, 0.6), (1.7, 0.5)] {
+            let mut plant = SimPlant::new(&model, &SimConfig::default());
+            plant.set_state(theta, 0.0, pressure);
+            plant
+                .write(&Command {
+                    pressure,
+                    motor_torque: -5.0,
+                })
+                .unwrap();
+            let m = plant.read().unwrap();
+            let dt = 1e-5;
+            plant.advance(dt).unwrap();
+            let accel = plant.true_state().1 / dt;
+            let expected = (m.total_torque() - model.mgl() * theta.sin()) / model.arm.inertia;
+            assert!(
+                (accel - expected).abs() < 1e-3 * expected.abs().max(1.0),
+                "at {theta} rad, {pressure} MPa: {accel} against {expected}"
             );
         }
     }

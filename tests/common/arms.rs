@@ -4,7 +4,7 @@
 
 use pe_hybrid::identify::excite::{run_on, Excitation, ExciteSettings};
 use pe_hybrid::identify::Record;
-use pe_hybrid::model::{ModelParams, TorqueLimits};
+use pe_hybrid::model::ModelParams;
 use pe_hybrid::plant::sim::NoiseConfig;
 use pe_hybrid::plant::{Measurement, SimConfig, SimPlant};
 
@@ -33,15 +33,15 @@ fn quantize(x: f64, q: f64) -> f64 {
 }
 
 /// The I/O board's reading of a measurement: encoder, load cell and pressure sensor
-/// quantized; the PAM torque from the quantized force.
+/// quantized; the PAM torque from the quantized force, as the bridge computes it (r F,
+/// nothing else: the load cell is all the bridge has).
 pub fn board(truth: &ModelParams) -> impl FnMut(Measurement) -> Measurement {
-    let limits = TorqueLimits::new(&truth.limits);
     let r = truth.pam.pulley_radius;
     move |mut m| {
         m.theta = quantize(m.theta, ANGLE_COUNT);
         m.force = quantize(m.force, FORCE_COUNT);
         m.pressure = quantize(m.pressure, PRESSURE_COUNT);
-        m.pam_torque = limits.saturate(r * m.force, m.theta).value;
+        m.pam_torque = r * m.force;
         m
     }
 }

@@ -270,7 +270,8 @@ impl Board {
     /// The sensor packet for the current instant (encoder quantized to counts, A/D
     /// readings quantized with noise); increments the sequence.
     pub fn sensor_packet(&mut self) -> SensorPacket {
-        let force = self.plant.read().map(|m| m.force).unwrap_or(0.0);
+        // The load cell sits in the wire: it reads the tension that acts at the pulley.
+        let force = self.plant.wire_force();
         let (_, _, pressure) = self.plant.true_state();
         let theta = self.theta();
         let std = self.cfg.adc_noise;
@@ -617,6 +618,17 @@ impl Board {
         self.plant.true_state()
     }
 
+    /// What acts on the arm now, noise-free: the wire's tension [N], the PAM torque it
+    /// delivers [N m], and the motor torque in force [N m] (the plant's, after its motor
+    /// limit: applied over the period that ends now).
+    pub fn true_torques(&self) -> TrueTorques {
+        TrueTorques {
+            wire_force: self.plant.wire_force(),
+            pam: self.plant.pam_torque(),
+            motor: self.plant.applied().motor_torque,
+        }
+    }
+
     pub fn watchdog_latched(&self) -> bool {
         self.watchdog_latched
     }
@@ -632,6 +644,14 @@ impl Board {
     pub fn booted(&self) -> bool {
         self.booted
     }
+}
+
+/// See [`Board::true_torques`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrueTorques {
+    pub wire_force: f64,
+    pub pam: f64,
+    pub motor: f64,
 }
 
 #[cfg(test)]

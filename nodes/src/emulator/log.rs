@@ -33,6 +33,13 @@ pub struct LogRecord<'a> {
     pub theta: f64,
     pub theta_dot: f64,
     pub pressure: f64,
+    /// The wire's true tension [N]: what the load cell reads, before its A/D.
+    pub wire_force_n: f64,
+    /// The PAM torque the joint receives [N m].
+    pub pam_torque_nm: f64,
+    /// The motor torque the joint received over the period that ends now [N m] (after the
+    /// simulated motor's limit).
+    pub motor_applied_nm: f64,
     pub inputs: u16,
     pub status: u16,
     pub faults: u32,
@@ -53,6 +60,7 @@ impl<'a> LogRecord<'a> {
     ) -> Self {
         let o = board.outputs();
         let (theta, theta_dot, pressure) = board.true_state();
+        let torques = board.true_torques();
         Self {
             t: board.run_time_us() as f64 * 1e-6,
             board_time_us: board.board_time_us(),
@@ -68,6 +76,9 @@ impl<'a> LogRecord<'a> {
             theta,
             theta_dot,
             pressure,
+            wire_force_n: torques.wire_force,
+            pam_torque_nm: torques.pam,
+            motor_applied_nm: torques.motor,
             inputs: bits.0,
             status: bits.1,
             faults: bits.2,
