@@ -56,8 +56,10 @@
     robot_description: true # the arm's URDF on /robot_description (from the model and the safety limits)
     tf_rate: 50.0           # [Hz] the knee's transform on /tf (0: none, e.g. with robot_state_publisher)
     safety:                 # enforced whatever the controllers send (docs/node-suite.md: Safety)
-      angle_min: -1.6       # [rad] beyond: PAM vented, motor may only push back
-      angle_max: 4.0        # [rad]
+      angle_min: -1.0       # [rad] the joint's range of motion (the swing-up swings to -0.72);
+      angle_max: 3.441592653589793  # [rad] pi + 0.3. A knee stops at about -0.1
+      brake_torque: 30.0    # [N m] braking before an end of the range; beyond it PAM vented, motor only pushes back
+      range_fault_margin: 0.1  # [rad] past the range by this: latched fault, the motor damping the motion
       velocity_limit: 20.0  # [rad/s] over it: latched fault (a swing from hanging peaks at 14)
       pressure_max: 0.6     # [MPa]
       motor_torque_limit: 300.0   # [N m]

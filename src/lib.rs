@@ -11,6 +11,7 @@
 //!
 //! Units are SI everywhere (angles in radians, pressures in MPa, torques in N m).
 
+pub mod admission;
 pub mod control;
 pub mod cost;
 pub mod hardware;
@@ -25,6 +26,7 @@ pub mod plan;
 pub mod plant;
 pub mod preset;
 pub mod q_expansion;
+pub mod rest;
 pub mod safety;
 pub mod stopping;
 pub mod suite;

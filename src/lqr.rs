@@ -86,11 +86,13 @@ impl Default for UprightWeights {
     }
 }
 
-/// A motor-only LQR about `theta = upright_angle`, `theta_dot = 0`, where the PAM delivers
-/// nothing (theta beyond theta_max): `tau_lqr = -K [theta - upright, theta_dot]`.
+/// A motor-only LQR about `theta = angle`, `theta_dot = 0`: `tau_lqr = -K [theta - angle,
+/// theta_dot]`. About the upright (where the PAM delivers nothing) it stabilizes the end of
+/// the swing-up; about any angle, with gravity's torque there as feed-forward, it holds the
+/// arm where a plan ended.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct UprightLqr {
-    pub upright_angle: f64,
+    pub angle: f64,
     pub gain: RowVector2<f64>,
     pub lqr: Lqr<2, 1>,
 }
@@ -98,6 +100,16 @@ pub struct UprightLqr {
 impl UprightLqr {
     /// Linearizes eq. (12) at the upright (motor input only) and solves the DARE.
     pub fn new(model: &ModelParams, weights: &UprightWeights) -> Result<Self, LqrError> {
+        Self::about(model, weights, std::f64::consts::PI)
+    }
+
+    /// Linearizes eq. (12) at `(angle, 0)` (motor input only, the PAM's torque held) and
+    /// solves the DARE.
+    pub fn about(
+        model: &ModelParams,
+        weights: &UprightWeights,
+        angle: f64,
+    ) -> Result<Self, LqrError> {
         for (key, value) in [
             ("q_angle", weights.q_angle),
             ("q_velocity", weights.q_velocity),
@@ -117,16 +129,15 @@ impl UprightLqr {
                 allowed: "finite and > 0",
             });
         }
-        let upright = std::f64::consts::PI;
         let dy = HybridDynamics::new(model);
-        let (_, fx, fu) = dy.step_with_jacobians(&State::new(upright, 0.0, 0.0), &Control::zeros());
+        let (_, fx, fu) = dy.step_with_jacobians(&State::new(angle, 0.0, 0.0), &Control::zeros());
         let a = Matrix2::new(fx[(0, 0)], fx[(0, 1)], fx[(1, 0)], fx[(1, 1)]);
         let b = Matrix2x1::new(fu[(0, 1)], fu[(1, 1)]);
         let q = Matrix2::from_diagonal(&Vector2::new(weights.q_angle, weights.q_velocity));
         let r = Matrix1::new(weights.r_motor);
         let lqr = dlqr(&a, &b, &q, &r)?;
         Ok(Self {
-            upright_angle: upright,
+            angle,
             gain: RowVector2::new(lqr.gain[(0, 0)], lqr.gain[(0, 1)]),
             lqr,
         })
@@ -134,7 +145,7 @@ impl UprightLqr {
 
     /// The stabilizing motor torque at (theta, theta_dot), the angle error wrapped to (-pi, pi].
     pub fn torque(&self, theta: f64, theta_dot: f64) -> f64 {
-        let e = wrap_angle(theta - self.upright_angle);
+        let e = wrap_angle(theta - self.angle);
         -(self.gain[0] * e + self.gain[1] * theta_dot)
     }
 }

@@ -22,10 +22,13 @@ use crate::phases::{
 };
 use crate::task::{TaskKind, TaskSpec};
 
-/// A stop that brakes (a swing-up, the excite task) ends within these angles [rad]: from
-/// just past the hanging arm's lower quarter to the upright, so that it never goes over the
-/// top nor past the safety layer's default `angle_min` (-1.6 rad).
-pub const STOP_BAND: (f64, f64) = (-std::f64::consts::FRAC_PI_2, std::f64::consts::PI);
+/// A stop that brakes (a swing-up, the excite task) ends within these angles [rad]: inside
+/// the safety layer's default range by 0.1 rad below, up to the upright, so that it never
+/// goes over the top nor into the range's braking.
+pub const STOP_BAND: (f64, f64) = (
+    crate::safety::config::DEFAULT_RANGE.0 + 0.1,
+    std::f64::consts::PI,
+);
 
 /// The shortest brake [s] (already beyond the band: stop at once).
 const MIN_BRAKE: f64 = 0.2;

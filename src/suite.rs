@@ -5,6 +5,7 @@
 //! named, instead of silently commanding a different arm.
 
 use crate::model::ModelParams;
+use crate::safety::SafetyConfig;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -16,6 +17,10 @@ pub struct SuiteBlock {
     pub rate: f64,
     /// The motor's torque limit [N m], for the nodes that have one.
     pub motor_limit: Option<f64>,
+    /// The safety layer's limits (the plant bridge's): the joint's range, which the planner
+    /// keeps its tasks inside. Not compared between nodes.
+    #[serde(default)]
+    pub safety: Option<SafetyConfig>,
 }
 
 fn leaves(prefix: &str, v: &serde_yaml::Value, out: &mut BTreeMap<String, serde_yaml::Value>) {
@@ -51,7 +56,14 @@ impl SuiteBlock {
             model: *model,
             rate: 1.0 / model.dt,
             motor_limit,
+            safety: None,
         }
+    }
+
+    /// The block with the safety layer's limits (the plant bridge's).
+    pub fn with_safety(mut self, safety: SafetyConfig) -> Self {
+        self.safety = Some(safety);
+        self
     }
 
     /// Every key on which `self` (here) and `other` (there) differ, as `key = here (there:
@@ -60,11 +72,14 @@ impl SuiteBlock {
         let flat = |b: &Self| {
             let mut m = BTreeMap::new();
             let mut v = serde_yaml::to_value(b).unwrap_or(serde_yaml::Value::Null);
-            if b.motor_limit.is_none() || other.motor_limit.is_none() || self.motor_limit.is_none()
-            {
-                if let serde_yaml::Value::Mapping(map) = &mut v {
+            if let serde_yaml::Value::Mapping(map) = &mut v {
+                if b.motor_limit.is_none()
+                    || other.motor_limit.is_none()
+                    || self.motor_limit.is_none()
+                {
                     map.remove("motor_limit");
                 }
+                map.remove("safety");
             }
             leaves("", &v, &mut m);
             m

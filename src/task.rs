@@ -164,7 +164,11 @@ impl HybridProblem {
             } => (
                 TrackingCost::swing_up(&spec.weights, model.dt, n, target_angle, target_velocity),
                 spec.initial_state.unwrap_or(State::zeros()),
-                PhaseSpan::task_only(n),
+                // Executed, it holds where it ends: the arm is never left to fall from there.
+                PhaseSpan {
+                    hold_at_end: spec.phases.is_some(),
+                    ..PhaseSpan::task_only(n)
+                },
             ),
             TaskKind::Stop { fade } => {
                 let x0 = spec.initial_state.unwrap_or(State::zeros());

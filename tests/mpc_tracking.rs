@@ -149,6 +149,7 @@ fn with_mpc(
     closed_loop::run_mpc(
         &mut plant,
         model,
+        planned.executable(1, 0.0),
         &mut mpc,
         PamPiGains::default(),
         MotorSettings::default(),
@@ -238,12 +239,12 @@ fn mpc_against_the_plan_on_the_mismatched_arm_with_a_push_and_on_the_exact_model
 }
 
 #[test]
-fn an_overrun_keeps_the_last_policy_and_a_policy_past_its_span_goes_safe() {
+fn an_overrun_keeps_the_last_policy_and_the_plan_goes_on_once_the_policies_stop() {
     let model = ModelParams::default();
     let (planned, preset) = planned(&model, Task::Swing(2.0));
     let config = plant_config(&planned, false, false);
-    let steps = MpcSettings::default().steps(model.dt);
-    // Cycles 1000..1100 overrun (100 steps, less than a horizon), then all from 1500 on.
+    // Cycles 1000..1100 overrun (100 steps, less than a horizon), then all from 1500 on: the
+    // planner stopped (it died, or lost its joint states).
     let (gap, stop) = (1000..1100, 1500);
     let (run, stats) = with_mpc(&model, &model, &planned, &preset, &config, |j| {
         !gap.contains(&j) && j < stop
@@ -251,9 +252,6 @@ fn an_overrun_keeps_the_last_policy_and_a_policy_past_its_span_goes_safe() {
     // Cycles are asked for until the task's end.
     let n = planned.solution.controls.len();
     assert_eq!(stats.skipped, gap.len() + (n - stop));
-    // The policy planned at step 1499 covers steps 1499..1499 + 250: then nothing does.
-    assert_eq!(stats.first_step_without_policy, Some(stop - 1 + steps));
-    assert_eq!(stats.steps_without_policy, run.len() - (stop - 1 + steps));
     // Through the short gap the arm kept tracking as well as anywhere else.
     let err = |k: usize| (run[k].theta - planned.reference[k].0).abs();
     let gap_max = gap.clone().map(err).fold(0.0, f64::max);
@@ -262,9 +260,28 @@ fn an_overrun_keeps_the_last_policy_and_a_policy_past_its_span_goes_safe() {
         gap_max < 2.0 * before_max + 1e-3,
         "tracking in the gap {gap_max} rad, before it {before_max} rad"
     );
-    // Without a policy the controllers are safe: the PAM vented, the motor off.
+    // Once the last policy (planned at step 1499, 250 steps long) has run out, the plan
+    // itself goes on: every step to its own end has a step to follow, through its
+    // controlled end to the hanging arm at rest; only after that are the commands safe.
+    assert_eq!(stats.first_step_without_policy, Some(n));
+    assert_eq!(stats.steps_without_policy, run.len() - n);
+    let after_policies = stop - 1 + MpcSettings::default().steps(model.dt);
+    let worst = (after_policies..planned.span.tracking_end)
+        .map(err)
+        .fold(0.0, f64::max);
+    assert!(
+        worst < 0.05,
+        "following the plan, {worst} rad off its reference"
+    );
+    let last = &run[n - 1];
+    assert!(
+        last.theta.abs() < 0.02 && last.theta_dot.abs() < 0.05,
+        "the plan's end left the arm at {} rad, {} rad/s",
+        last.theta,
+        last.theta_dot
+    );
     let safe_pressure = model.pam.regulator_min;
-    for s in &run[stop - 1 + steps..] {
+    for s in &run[n..] {
         assert_eq!(s.motor_torque, 0.0, "at {} s", s.t);
         assert_eq!(s.pressure_command, safe_pressure, "at {} s", s.t);
     }

@@ -48,6 +48,8 @@ fn a_control_step_from_sensor_packet_to_command_packet_allocates_nothing() {
             safe_together: true,
             pressure_range: (0.0, 0.6),
             motor_range: 300.0,
+            inertia: 0.75,
+            mgl: 16.4808,
         },
     );
     let dynamics = HybridDynamics::new(&model);

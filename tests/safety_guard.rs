@@ -14,6 +14,8 @@ fn arb() -> Arbitration {
         safe_together: true,
         pressure_range: (0.0, 0.6),
         motor_range: 300.0,
+        inertia: 0.75,
+        mgl: 16.4808,
     }
 }
 
@@ -208,8 +210,16 @@ fn beyond_the_joint_limits_the_pam_vents_and_the_motor_only_pushes_back() {
         (1.0, (false, true), 50.0, 0.0, Limited::LIMIT_SWITCH),
         (1.0, (true, false), -50.0, 0.0, Limited::LIMIT_SWITCH),
     ];
+    // A range of [-1.6, 4.0] with a fault only far beyond it: this table is the rule beyond
+    // the ends, not the braking before them nor the fault past them.
+    let safety = SafetyConfig {
+        angle_min: -1.6,
+        angle_max: 4.0,
+        range_fault_margin: 1.0,
+        ..no_rate()
+    };
     for (i, (theta, (lo, hi), m, ma, bit)) in rows.into_iter().enumerate() {
-        let mut g = active(no_rate(), arb());
+        let mut g = active(safety, arb());
         g.offer_pressure(0.3, DT).unwrap();
         g.offer_motor(m, DT).unwrap();
         g.sensor(
@@ -230,6 +240,105 @@ fn beyond_the_joint_limits_the_pam_vents_and_the_motor_only_pushes_back() {
         assert_eq!(d.command.motor_torque, ma, "row {i}");
         assert_eq!(d.status.limited, Limited(bit), "row {i}");
     }
+}
+
+#[test]
+fn moving_toward_an_end_of_the_range_the_motor_brakes_in_time() {
+    // The default range [-1.0, pi + 0.3], brake_torque 30 N m, m g l 16.48 N m, I 0.75.
+    // (theta, theta_dot, offered torque) -> (applied torque, PAM kept, braking)
+    let rows = [
+        // 0.44 rad from the top end at 5 rad/s: 0.37 rad to stop (gravity pushes out there).
+        (3.0, 5.0, 10.0, 10.0, true, false),
+        (3.1, 5.0, 10.0, -30.0, false, true),
+        // Moving away from the end it is near: nothing to brake.
+        (3.3, -5.0, 10.0, 10.0, true, false),
+        // Toward the lower end gravity helps, and the PAM's pull too (it is kept).
+        (-0.6, -4.0, -10.0, -10.0, true, false),
+        (-0.85, -4.0, -10.0, 30.0, true, true),
+        // Slow, close to the end: 0.1 rad to stop at 1 rad/s would be more than left.
+        (3.43, 1.0, 5.0, -30.0, false, true),
+        (3.3, 0.5, 5.0, 5.0, true, false),
+    ];
+    for (i, (theta, rate, m, applied, pam, braking)) in rows.into_iter().enumerate() {
+        let mut g = active(no_rate(), arb());
+        g.offer_pressure(0.3, DT).unwrap();
+        g.offer_motor(m, DT).unwrap();
+        g.sensor(
+            DT,
+            &SensorSnapshot {
+                theta_dot: rate,
+                ..sample(1, theta)
+            },
+        );
+        let d = g.decide();
+        assert!(
+            (d.command.motor_torque - applied).abs() < 1e-9,
+            "row {i}: {d:?}"
+        );
+        assert_eq!(d.command.pressure, if pam { 0.3 } else { 0.0 }, "row {i}");
+        assert_eq!(d.status.limited.has(Limited::BRAKING), braking, "row {i}");
+        assert!(d.driver, "row {i}");
+    }
+}
+
+#[test]
+fn past_the_range_a_fault_latches_and_the_motor_damps_never_pushing_out() {
+    let safety = no_rate();
+    let (lo, hi) = (safety.angle_min, safety.angle_max);
+    let beyond = hi + safety.range_fault_margin + 0.01;
+    let mut g = active(safety, arb());
+    g.offer_pressure(0.3, DT).unwrap();
+    g.offer_motor(10.0, DT).unwrap();
+    // Still inside the margin: the angle rule, no fault.
+    g.sensor(
+        DT,
+        &SensorSnapshot {
+            theta_dot: 1.0,
+            ..sample(1, hi + 0.05)
+        },
+    );
+    assert!(g.fault().is_none());
+    // Past it: latched; the PAM vents, the driver stays on and damps the motion.
+    g.sensor(
+        2.0 * DT,
+        &SensorSnapshot {
+            theta_dot: 2.0,
+            ..sample(2, beyond)
+        },
+    );
+    assert_eq!(g.fault(), Some(Fault::JointRange));
+    let d = g.decide();
+    assert_eq!(d.status.mode, Mode::Latched(Fault::JointRange));
+    assert!(d.driver && !d.valve, "{d:?}");
+    assert_eq!(d.command.pressure, 0.0);
+    assert_eq!(d.command.motor_torque, -30.0, "damping within brake_torque");
+    // Coming back down, above the range: the damping would push up, out: none.
+    g.sensor(
+        3.0 * DT,
+        &SensorSnapshot {
+            theta_dot: -2.0,
+            ..sample(3, hi + 0.05)
+        },
+    );
+    assert_eq!(g.decide().command.motor_torque, 0.0);
+    // Below the range, falling further: damped upward.
+    let mut g = active(safety, arb());
+    g.sensor(
+        DT,
+        &SensorSnapshot {
+            theta_dot: -0.5,
+            ..sample(1, lo - 0.2)
+        },
+    );
+    let d = g.decide();
+    assert_eq!(d.status.mode, Mode::Latched(Fault::JointRange));
+    assert!((d.command.motor_torque - 10.0).abs() < 1e-9, "{d:?}");
+    // Cleared only once the joint is back inside, then activated again.
+    assert!(g.clear_fault(DT).unwrap_err().contains("past its range"));
+    g.sensor(2.0 * DT, &sample(2, lo + 0.1));
+    g.clear_fault(2.0 * DT).unwrap();
+    g.activate(2.0 * DT).unwrap();
+    assert!(g.is_active());
 }
 
 #[test]

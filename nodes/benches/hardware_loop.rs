@@ -41,6 +41,8 @@ fn udp_round_trip(rounds: u32) {
             safe_together: true,
             pressure_range: (0.0, 0.6),
             motor_range: 300.0,
+            inertia: 0.75,
+            mgl: 16.4808,
         },
     );
     let mut buf = [0u8; 2048];

@@ -25,6 +25,23 @@ pub fn trajectory_msg(plan: &Plan, plan_id: u64, start: Option<f64>) -> HybridTr
     )
 }
 
+/// A plan of one step at rest at `angle`, starting at `start`, with no feed-forward and no
+/// feedback: it ends at once, so that the controllers drop whatever plan they follow and go
+/// safe (the plant bridge stopped applying commands: no plan of before may act when it is
+/// activated again).
+pub fn release_msg(plan_id: u64, start: f64, dt: f64, angle: f64) -> HybridTrajectory {
+    steps_msg(
+        dt,
+        &[State::new(angle, 0.0, 0.0)],
+        &[Control::zeros()],
+        &[Matrix2x3::zeros()],
+        &[(angle, 0.0)],
+        (PhaseSpan::task_only(1), f64::INFINITY),
+        plan_id,
+        Some(start),
+    )
+}
+
 /// An MPC policy as the trajectory message, with `reference` from its first step on (the
 /// execution's, from the policy's window offset).
 pub fn policy_msg(policy: &PlannedTrajectory, reference: &[(f64, f64)]) -> HybridTrajectory {

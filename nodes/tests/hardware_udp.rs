@@ -331,13 +331,16 @@ fn f(v: &Value, k: &str) -> f64 {
     v[k].as_f64().unwrap_or(f64::NAN)
 }
 
+/// The emulator's watchdog, in periods: its default 40 ms at 250 Hz.
+const WATCHDOG_PERIODS: i64 = 10;
+
 /// The safety invariants of an emulator log, whatever the faults: every applied value inside
 /// the limits; no command accepted that answers a sensor packet more than `max_age` packets
-/// old; and the outputs driven only within three periods of the last command accepted: a
-/// command answering packet a that the board took when its newest packet was a + age is in
-/// force from period a + age + 1; with the commands of the next three periods lost, the
-/// board's watchdog has made the outputs safe from period a + age + 5 on. Returns the number
-/// of periods the outputs were driven.
+/// old; and the outputs driven only within the watchdog's periods (W) of the last command
+/// accepted: a command answering packet a that the board took when its newest packet was
+/// a + age is in force from period a + age + 1; with the commands of the next W periods
+/// lost, the board's watchdog has made the outputs safe from period a + age + W + 2 on.
+/// Returns the number of periods the outputs were driven.
 fn check_log(rows: &[Value], pressure_max: f64, torque_max: f64, max_age: i64) -> usize {
     assert!(rows.len() > 100, "only {} log rows", rows.len());
     let mut driven = 0;
@@ -371,7 +374,7 @@ fn check_log(rows: &[Value], pressure_max: f64, torque_max: f64, max_age: i64) -
         let answers = r["answers"].as_i64().unwrap_or(i64::MIN);
         let since = now - answers - age;
         assert!(
-            (0..=4).contains(&since),
+            (0..=WATCHDOG_PERIODS + 1).contains(&since),
             "row {k}: outputs driven by the command answering packet {answers} (taken at age {age}) at packet {now}: {r}"
         );
     }
@@ -425,8 +428,10 @@ fn udp_path_swing_and_swing_up_over_udp_track_like_the_simulation() {
 
 /// One fault, injected by the emulator's flags during a 2 Hz swing in real time: the log's
 /// safety invariants hold, the bridge counted what it saw, and the bridge is active again
-/// after clear_fault and activate.
-fn survives(domain: u16, flags: &[&str], check: impl Fn(&Value, &[Value])) {
+/// after clear_fault and activate. With `latches`, the fault latches in the bridge and the
+/// swing's goal ends aborted, naming it, never as a success; without, the swing succeeds
+/// and nothing latched.
+fn survives(domain: u16, flags: &[&str], latches: bool, check: impl Fn(&Value, &[Value])) {
     let mut setup = Setup::new(domain);
     setup.emulator = flags.iter().map(|s| s.to_string()).collect();
     // Real time on a 2-core VM that stalls: a dead link is 0.25 s without a valid packet.
@@ -435,13 +440,27 @@ fn survives(domain: u16, flags: &[&str], check: impl Fn(&Value, &[Value])) {
     let start = rig.wait_state("active", Duration::from_secs(20));
     assert_eq!(start["state"]["label"], "active", "{start}");
     let r = rig.request(&["swing", "--freq", "2", "--duration", "4"]);
-    assert_eq!(r["success"], true, "{r}");
+    if latches {
+        assert_eq!(r["success"], false, "a latched fault during the goal: {r}");
+        let m = r["message"].as_str().unwrap_or("");
+        assert!(
+            m.contains("stopped applying commands") || m.contains("does not apply commands"),
+            "the result does not name the bridge's fault: {r}"
+        );
+    } else {
+        assert_eq!(r["success"], true, "{r}");
+    }
     // Past the last scheduled fault (the emulator's clock started before the request).
     std::thread::sleep(Duration::from_millis(1000));
     rig.reactivate();
     let stats = rig.stop_nodes();
     let rows = rig.stop_emulator();
     check_log(&rows, 0.6, 300.0, 3);
+    if latches {
+        assert!(stats["faults_latched"].as_u64().unwrap() >= 1, "{stats}");
+    } else {
+        assert_eq!(stats["faults_latched"], 0, "{stats}");
+    }
     check(&stats, &rows);
 }
 
@@ -451,8 +470,8 @@ fn link(stats: &Value, k: &str) -> u64 {
 
 #[test]
 #[ignore = "starts DDS participants and UDP sockets: run in a loopback-only network namespace (tests/run_all.sh)"]
-fn udp_path_five_percent_packet_loss() {
-    survives(53, &["--loss", "0.05"], |stats, rows| {
+fn udp_path_five_percent_packet_loss_does_not_fault_the_arm() {
+    survives(53, &["--loss", "0.05"], false, |stats, rows| {
         assert!(link(stats, "lost") > 10, "{stats}");
         let dropped = rows.last().unwrap()["link"]["dropped_in"].as_u64().unwrap();
         assert!(dropped > 10, "the emulator dropped {dropped} commands");
@@ -461,18 +480,21 @@ fn udp_path_five_percent_packet_loss() {
 
 #[test]
 #[ignore = "starts DDS participants and UDP sockets: run in a loopback-only network namespace (tests/run_all.sh)"]
-fn udp_path_twenty_millisecond_stalls() {
+fn udp_path_a_stall_longer_than_the_watchdog_latches_a_fault_and_aborts_the_goal() {
     survives(
         54,
-        &["--stall-every", "1", "--stall-ms", "20"],
-        |stats, rows| {
+        &["--stall-every", "1", "--stall-ms", "60"],
+        true,
+        |_, rows| {
             let stalled = rows.last().unwrap()["link"]["stalled_periods"]
                 .as_u64()
                 .unwrap();
-            assert!(stalled >= 10, "{stalled} stalled periods");
-            // A 20 ms stall is longer than the board's 12 ms watchdog: it trips, the bridge
-            // sees the fault bit and latches.
-            assert!(stats["faults_latched"].as_u64().unwrap() >= 1, "{stats}");
+            assert!(stalled >= 15, "{stalled} stalled periods");
+            // A 60 ms stall is longer than the board's 40 ms watchdog: it trips.
+            let trips = rows.last().unwrap()["board"]["watchdog_trips"]
+                .as_u64()
+                .unwrap();
+            assert!(trips >= 1, "no watchdog trip");
         },
     );
 }
@@ -490,6 +512,7 @@ fn udp_path_duplicates_reordering_and_corrupted_packets() {
             "--corrupt",
             "0.05",
         ],
+        false,
         |stats, _| {
             assert!(link(stats, "duplicates") > 10, "{stats}");
             assert!(link(stats, "out_of_order") > 10, "{stats}");
@@ -511,6 +534,7 @@ fn udp_path_wrong_protocol_version_and_board_reboot() {
             "--reboot-at",
             "6",
         ],
+        true,
         |stats, _| {
             assert!(link(stats, "bad_version") > 50, "{stats}");
             assert_eq!(link(stats, "reboots"), 1, "{stats}");
@@ -691,7 +715,8 @@ fn set_parameters(domain: u16, node: &str, values: &[(&str, f64)]) -> Vec<(bool,
 #[ignore = "starts DDS participants and UDP sockets: run in a loopback-only network namespace (tests/run_all.sh)"]
 fn udp_path_limits_set_at_run_time_clamp_what_is_applied() {
     let mut setup = Setup::new(59);
-    setup.lockstep = true;
+    // Real time: the range changes while the swing runs.
+    setup.bridge = vec!["safety.sensor_timeout:=0.25".into()];
     let mut rig = Rig::start(setup);
     assert_eq!(
         rig.wait_state("active", Duration::from_secs(20))["state"]["label"],
@@ -711,8 +736,31 @@ fn udp_path_limits_set_at_run_time_clamp_what_is_applied() {
     // A key that cannot change while running is refused, naming it.
     let r = set_parameters(59, "/pe_arm/plant_bridge", &[("rate", 100.0)]);
     assert!(!r[0].0 && r[0].1.contains("rate"), "{r:?}");
-    let swing = rig.request(&["swing", "--freq", "4", "--duration", "4"]);
-    assert_eq!(swing["success"], true, "{swing}");
+    // The planner keeps its tasks inside the range the bridge announces: refused by name.
+    let refused = rig.request(&["swing", "--freq", "4", "--duration", "4"]);
+    assert_eq!(refused["success"], false, "{refused}");
+    let m = refused["message"].as_str().unwrap_or("");
+    assert!(m.contains("leaves") && m.contains("angle_max"), "{refused}");
+    // Planned inside the full range; then, while it runs, the range shrinks under it (with
+    // no fault past it, to see the rule beyond its end act on every command).
+    let r = set_parameters(59, "/pe_arm/plant_bridge", &[("safety.angle_max", 3.4)]);
+    assert!(r[0].0, "{r:?}");
+    let swing = std::thread::scope(|scope| {
+        let run = scope.spawn(|| rig.request(&["swing", "--freq", "4", "--duration", "4"]));
+        // Into the task: the lead-in takes 2.3 s after the solve.
+        std::thread::sleep(Duration::from_secs(4));
+        let r = set_parameters(
+            59,
+            "/pe_arm/plant_bridge",
+            &[
+                ("safety.angle_max", 0.8),
+                ("safety.range_fault_margin", 1.0),
+            ],
+        );
+        assert!(r.iter().all(|(ok, _)| *ok), "{r:?}");
+        run.join().unwrap()
+    });
+    assert!(swing["plan_id"].as_u64().unwrap_or(0) != 0, "{swing}");
     rig.stop_nodes();
     let rows = rig.stop_emulator();
     let driven = check_log(&rows, 0.3, 60.0, 3);

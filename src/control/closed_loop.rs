@@ -79,21 +79,26 @@ pub struct MpcRunStats {
     pub iterations: Vec<usize>,
     /// Cycles skipped by `run_cycle` (a forced overrun).
     pub skipped: usize,
-    /// Steps at which the controllers had no policy to follow (and went safe).
+    /// Steps at which the controllers had neither a policy nor the plan to follow (and went
+    /// safe).
     pub steps_without_policy: usize,
     /// The first of them.
     pub first_step_without_policy: Option<usize>,
 }
 
-/// Runs a task by receding horizon: at every step the MPC re-plans from the measured
-/// state (`theta`, `theta_dot` and the PAM torque) and its policy is offered to the
+/// Runs a task by receding horizon: `plan` (the MPC's own plan, as the planner publishes it
+/// before its first cycle) is offered first; at every step the MPC re-plans from the
+/// measured state (`theta`, `theta_dot` and the PAM torque) and its policy is offered to the
 /// controllers for the next step on, as a policy from the planner node arrives one cycle
 /// after the joint state it was planned from. `run_cycle(step)` says whether the cycle of a
-/// step runs (false: it overran, and the controllers keep the last policy). The PI integral
-/// carries on from one policy to the next (they share a plan id).
+/// step runs (false: it overran, and the controllers keep the last policy; once it has run
+/// out, the plan). The PI integral carries on from one policy to the next (they share a
+/// plan id).
+#[allow(clippy::too_many_arguments)]
 pub fn run_mpc<P: Plant>(
     plant: &mut P,
     model: &ModelParams,
+    plan: PlannedTrajectory,
     mpc: &mut crate::mpc::Mpc,
     pi: PamPiGains,
     motor: MotorSettings,
@@ -102,6 +107,7 @@ pub fn run_mpc<P: Plant>(
 ) -> Result<(Vec<LoopSample>, MpcRunStats), ClosedLoopError> {
     let dt = model.dt;
     let mut ctl = Controllers::new(model, pi, motor)?;
+    ctl.follower.offer(plan);
     let mut stats = MpcRunStats::default();
     let mut out = Vec::with_capacity(steps);
     let mut pending: Option<PlannedTrajectory> = None;
@@ -141,8 +147,10 @@ pub fn run_mpc<P: Plant>(
     Ok((out, stats))
 }
 
-/// The PAM converter and the motor stabilizer behind one plan follower.
-struct Controllers {
+/// The PAM converter and the motor stabilizer behind one plan follower: one control step,
+/// as the nodes take it, for a caller that puts something between the command and the plant
+/// (the safety layer, a fault).
+pub struct Controllers {
     dt: f64,
     beta: f64,
     pam: PamController,
@@ -153,7 +161,11 @@ struct Controllers {
 }
 
 impl Controllers {
-    fn new(model: &ModelParams, pi: PamPiGains, motor: MotorSettings) -> Result<Self, LqrError> {
+    pub fn new(
+        model: &ModelParams,
+        pi: PamPiGains,
+        motor: MotorSettings,
+    ) -> Result<Self, LqrError> {
         Ok(Self {
             dt: model.dt,
             beta: HybridDynamics::new(model).beta(),
@@ -164,13 +176,38 @@ impl Controllers {
         })
     }
 
-    /// One control step at measurement `m`: the PI loop restarts when a plan of another id
-    /// takes over or the plan ends (a policy of the same plan continues it).
+    /// A plan (or a policy), taking over at its start ([`PlanFollower::offer`]).
+    pub fn offer(&mut self, plan: PlannedTrajectory) {
+        self.follower.offer(plan);
+    }
+
+    /// The plan being followed, if any.
+    pub fn current(&self) -> Option<&PlannedTrajectory> {
+        self.follower.current()
+    }
+
+    /// One control step at measurement `m`, written to `plant`.
     fn step<P: Plant>(
         &mut self,
         plant: &mut P,
         m: &Measurement,
     ) -> Result<LoopSample, ClosedLoopError> {
+        let command = self.command(m);
+        plant.write(&command)?;
+        Ok(LoopSample {
+            t: m.time,
+            theta: m.theta,
+            theta_dot: m.theta_dot,
+            pam_torque: m.pam_torque,
+            pressure_command: command.pressure,
+            motor_torque: command.motor_torque,
+            measured: *m,
+        })
+    }
+
+    /// The commands of one control step at measurement `m`: the PI loop restarts when a plan
+    /// of another id takes over or the plan ends (a policy of the same plan continues it).
+    pub fn command(&mut self, m: &Measurement) -> Command {
         match self.follower.advance(m.time) {
             Switch::None | Switch::Continued(_) => {}
             Switch::To(_) | Switch::Finished(_) => self.pam.reset(),
@@ -193,19 +230,10 @@ impl Controllers {
                 step.as_ref(),
             )
             .torque;
-        plant.write(&Command {
+        Command {
             pressure,
             motor_torque: torque,
-        })?;
-        Ok(LoopSample {
-            t: m.time,
-            theta: m.theta,
-            theta_dot: m.theta_dot,
-            pam_torque: m.pam_torque,
-            pressure_command: pressure,
-            motor_torque: torque,
-            measured: *m,
-        })
+        }
     }
 }
 

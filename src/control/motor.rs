@@ -1,6 +1,8 @@
 //! The motor stabilizer (Sec. IV, Fig. 4): the planned motor torque plus state feedback by
 //! the iLQG gains along the plan; near the upright an LQR about theta = pi takes over the
-//! feedback ("tau_m + tau_lqr") and, once a plan has ended there, holds the arm up.
+//! feedback ("tau_m + tau_lqr") and, once a plan has ended there, holds the arm up. A plan
+//! that holds its end is held where it ended: gravity's torque there (less the PAM's) and an
+//! LQR about that angle.
 
 use super::plan_following::PlanStep;
 use crate::lqr::{wrap_angle, LqrError, UprightLqr, UprightWeights};
@@ -56,7 +58,10 @@ pub struct MotorOutput {
 #[derive(Debug, Clone)]
 pub struct MotorController {
     settings: MotorSettings,
+    model: ModelParams,
     lqr: UprightLqr,
+    /// The LQR about the angle a plan holds at its end (computed when the hold begins).
+    hold: Option<UprightLqr>,
     holding: bool,
 }
 
@@ -64,9 +69,24 @@ impl MotorController {
     pub fn new(model: &ModelParams, settings: MotorSettings) -> Result<Self, LqrError> {
         Ok(Self {
             settings,
+            model: *model,
             lqr: UprightLqr::new(model, &settings.lqr)?,
+            hold: None,
             holding: false,
         })
+    }
+
+    /// The hold of a plan's last state (phase `Hold`): gravity's torque at the held angle,
+    /// less the PAM torque measured (`x[2]`), as feed-forward, and an LQR about that angle
+    /// as feedback. `(feed-forward, feedback)`; `None` if no LQR can be had there.
+    fn hold_law(&mut self, x: &State, held: f64) -> Option<(f64, f64)> {
+        if self.hold.is_none_or(|h| h.angle != held) {
+            self.hold = UprightLqr::about(&self.model, &self.settings.lqr, held).ok();
+        }
+        let lqr = self.hold?;
+        // At rest at `held`: 0 = tau_pam + tau_m + gravity_sign m g l sin(held).
+        let gravity = -self.model.gravity_sign() * self.model.mgl() * held.sin();
+        Some((gravity - x[2], lqr.torque(x[0], x[1])))
     }
 
     /// New settings (limit, LQR weights and capture angle), from the next period on; the
@@ -78,6 +98,8 @@ impl MotorController {
     ) -> Result<(), LqrError> {
         self.lqr = UprightLqr::new(model, &settings.lqr)?;
         self.settings = settings;
+        self.model = *model;
+        self.hold = None;
         Ok(())
     }
 
@@ -89,7 +111,7 @@ impl MotorController {
     /// Whether `x` is inside the LQR's capture region.
     pub fn near_upright(&self, theta: f64) -> bool {
         self.settings.lqr_enabled
-            && wrap_angle(theta - self.lqr.upright_angle).abs() < self.settings.lqr_capture_angle
+            && wrap_angle(theta - self.lqr.angle).abs() < self.settings.lqr_capture_angle
     }
 
     fn output(&self, feedforward: f64, feedback: f64, mode: MotorMode) -> MotorOutput {
@@ -140,6 +162,16 @@ impl MotorController {
         let near = self.near_upright(x[0]);
         let lqr = || self.lqr.torque(x[0], x[1]);
         match step {
+            Some(s) if s.phase == crate::phases::Phase::Hold => {
+                self.holding = false;
+                match self.hold_law(x, s.state[0]) {
+                    Some((ff, fb)) => self.output_within(ff, fb, MotorMode::Lqr, s.motor_limit),
+                    None => {
+                        let fb = (s.gain.row(1) * (x - s.state))[0];
+                        self.output_within(s.control[1], fb, MotorMode::Plan, s.motor_limit)
+                    }
+                }
+            }
             Some(s) => {
                 let ff = s.control[1];
                 // The LQR about the upright takes over in a task (the swing-up's end), not in

@@ -60,7 +60,14 @@ impl PlannedTrajectory {
     /// Whether nothing of it holds any longer at `t`: after its last step, unless it holds
     /// that step's state.
     pub fn finished(&self, t: f64) -> bool {
-        t >= self.end() && !self.span.hold_at_end
+        !self.span.hold_at_end && self.step_index(t) >= self.len() as f64
+    }
+
+    /// The step `t` falls in, counted from the start (negative before it). A sample stamped
+    /// exactly on t_k belongs to step k despite rounding: the same index decides whether a
+    /// step is given and whether the plan has finished, so that there is no gap between.
+    fn step_index(&self, t: f64) -> f64 {
+        ((t - self.start) / self.dt + 1e-6).floor()
     }
 
     /// A plan that is all task, without a gentle limit (tests and offline plans).
@@ -99,9 +106,7 @@ impl PlannedTrajectory {
     /// a plan that holds its end gives its last step, without feed-forward motion, from then
     /// on (phase `Hold`).
     pub fn step_at(&self, t: f64) -> Option<PlanStep> {
-        let rel = t - self.start;
-        // A sample stamped exactly on t_k belongs to step k despite rounding.
-        let k = (rel / self.dt + 1e-6).floor();
+        let k = self.step_index(t);
         if k.is_nan() || k < 0.0 || self.is_empty() {
             return None;
         }

@@ -11,6 +11,10 @@ pub struct PlanFollower {
     current: Option<PlannedTrajectory>,
     /// Waiting for their starts, in start order.
     pending: Vec<PlannedTrajectory>,
+    /// While a receding horizon's policies refine a plan, the plan itself: when a policy runs
+    /// out before it (the planner stopped sending them), the plan goes on, to its own
+    /// controlled end or hold, never leaving the arm to fall.
+    base: Option<PlannedTrajectory>,
 }
 
 /// What [`PlanFollower::advance`] did at a time.
@@ -53,16 +57,29 @@ impl PlanFollower {
         if let Some(i) = self.pending.iter().rposition(|p| t >= p.start) {
             let before = self.current.as_ref().map(|p| p.plan_id);
             let next = self.pending.drain(..=i).next_back();
-            self.current = next;
+            let replaced = std::mem::replace(&mut self.current, next);
             let id = self.current.as_ref().map_or(0, |p| p.plan_id);
             return if before == Some(id) {
+                // The first policy replaces the plan itself: that is the one to keep.
+                if self.base.is_none() {
+                    self.base = replaced;
+                }
                 Switch::Continued(id)
             } else {
+                self.base = None;
                 Switch::To(id)
             };
         }
         if self.current.as_ref().is_some_and(|p| p.finished(t)) {
             let id = self.current.take().map_or(0, |p| p.plan_id);
+            if let Some(plan) = self
+                .base
+                .take()
+                .filter(|b| b.plan_id == id && !b.finished(t))
+            {
+                self.current = Some(plan);
+                return Switch::Continued(id);
+            }
             if !self.pending.is_empty() {
                 self.current = Some(self.pending.remove(0));
             }
@@ -85,6 +102,7 @@ impl PlanFollower {
     /// one, if any, is current from now.
     pub fn drop_current(&mut self) {
         self.current = None;
+        self.base = None;
         if !self.pending.is_empty() {
             self.current = Some(self.pending.remove(0));
         }
@@ -94,6 +112,7 @@ impl PlanFollower {
     pub fn clear(&mut self) {
         self.current = None;
         self.pending.clear();
+        self.base = None;
     }
 }
 
@@ -124,6 +143,32 @@ mod tests {
         assert_eq!(f.current().unwrap().start, 0.2);
         f.offer(plan(2, 0.4, 100));
         assert_eq!(f.advance(0.4), Switch::To(2));
+    }
+
+    #[test]
+    fn a_policy_that_runs_out_gives_way_to_the_plan_it_refines() {
+        let mut f = PlanFollower::new();
+        f.offer(plan(1, 0.0, 1000)); // 10 s
+        f.offer(plan(1, 0.2, 100)); // a policy of 1 s
+        assert_eq!(f.advance(0.2), Switch::Continued(1));
+        f.offer(plan(1, 0.3, 100));
+        assert_eq!(f.advance(0.3), Switch::Continued(1));
+        // No policy since: at 1.3 the last one has run out, and the plan goes on.
+        assert_eq!(f.advance(1.3), Switch::Continued(1));
+        let c = f.current().unwrap();
+        assert_eq!((c.start, c.len()), (0.0, 1000));
+        assert!(c.step_at(1.3).is_some());
+        // At the plan's own end it finishes.
+        assert_eq!(f.advance(10.0), Switch::Finished(1));
+        // Another plan's policies do not fall back on an older plan.
+        let mut f = PlanFollower::new();
+        f.offer(plan(1, 0.0, 1000));
+        f.offer(plan(2, 0.5, 1000));
+        assert_eq!(f.advance(0.5), Switch::To(2));
+        f.offer(plan(2, 0.6, 10));
+        assert_eq!(f.advance(0.6), Switch::Continued(2));
+        assert_eq!(f.advance(0.7), Switch::Continued(2));
+        assert_eq!(f.current().unwrap().len(), 1000);
     }
 
     #[test]

@@ -52,7 +52,15 @@ pub struct LinkCounters {
     /// Datagrams from an address that is not the board's (never decoded).
     pub foreign: u64,
     pub commands_sent: u64,
+    /// Sensor packets saying the board rejected a command (`faults::BAD_COMMAND`): counted,
+    /// not a fault (the board ignored that command and kept the one before).
+    pub commands_rejected: u64,
 }
+
+/// The board's fault bits that make the arm unsafe: all but `BAD_COMMAND`, which reports a
+/// datagram the board refused (a stale or corrupted command on a lossy link), not a state
+/// of the arm.
+pub const UNSAFE_FAULTS: u32 = !protocol::faults::BAD_COMMAND;
 
 /// The host's end of the link.
 #[derive(Debug, Clone)]
@@ -136,6 +144,9 @@ impl BoardFrontEnd {
         }
         self.newest = Some((p.sequence, p.board_time_us));
         self.counters.accepted += 1;
+        if p.faults & protocol::faults::BAD_COMMAND != 0 {
+            self.counters.commands_rejected += 1;
+        }
         let host_us = p.board_time_us + self.offset_us;
         let first = *self.first_us.get_or_insert(host_us);
         let time = (host_us - first) as f64 * 1e-6;
@@ -161,7 +172,7 @@ impl BoardFrontEnd {
             estop: inputs & protocol::inputs::ESTOP != 0,
             limit_low: inputs & protocol::inputs::LIMIT_LOW != 0,
             limit_high: inputs & protocol::inputs::LIMIT_HIGH != 0,
-            board_faults: p.faults,
+            board_faults: p.faults & UNSAFE_FAULTS,
             rebooted,
         };
         Ok(BoardSample {

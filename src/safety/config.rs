@@ -3,17 +3,28 @@
 use crate::model::params::{check_non_negative, check_positive, check_range, ParamError};
 use serde::{Deserialize, Serialize};
 
+/// The test arm's range of motion [rad]: from past the swing-up's lowest swing (-0.72 rad)
+/// to just over the upright. A knee's is narrower (it stops at about -0.1 rad).
+pub const DEFAULT_RANGE: (f64, f64) = (-1.0, std::f64::consts::PI + 0.3);
+
 /// Limits the bridge enforces whatever the controllers send. Every key is settable at run
 /// time and takes effect on the next step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SafetyConfig {
-    /// Lowest joint angle [rad]. Below it the PAM vents and the motor may only push the arm
-    /// back up (torque >= 0).
+    /// The joint's range of motion, its lower end [rad]. Moving toward it the guard brakes in
+    /// time to stop there (`brake_torque`); below it the PAM vents and the motor may only
+    /// push the arm back up (torque >= 0); below it by `range_fault_margin` a fault latches.
     pub angle_min: f64,
-    /// Highest joint angle [rad]. Above it the PAM vents and the motor may only push the arm
-    /// back down (torque <= 0).
+    /// The range's upper end [rad], likewise: above it the PAM vents and the motor may only
+    /// push the arm back down (torque <= 0).
     pub angle_max: f64,
+    /// The motor torque the guard brakes with near an end of the range, and at most damps
+    /// with once a range fault has latched [N m].
+    pub brake_torque: f64,
+    /// Past the range by this much [rad], a fault latches: the PAM vents and the motor damps
+    /// the motion (never pushing further out) until `clear_fault`.
+    pub range_fault_margin: f64,
     /// |theta_dot| above this [rad/s] is a latched fault.
     pub velocity_limit: f64,
     /// Pressure commands are clamped to [0, pressure_max] [MPa].
@@ -34,8 +45,10 @@ pub struct SafetyConfig {
 impl Default for SafetyConfig {
     fn default() -> Self {
         Self {
-            angle_min: -1.6,
-            angle_max: 4.0,
+            angle_min: DEFAULT_RANGE.0,
+            angle_max: DEFAULT_RANGE.1,
+            brake_torque: 30.0,
+            range_fault_margin: 0.1,
             velocity_limit: 20.0,
             pressure_max: 0.6,
             motor_torque_limit: 300.0,
@@ -72,6 +85,20 @@ impl SafetyConfig {
                 ),
             });
         }
+        check_range(
+            "safety.brake_torque",
+            self.brake_torque,
+            0.1,
+            1000.0,
+            "in [0.1, 1000] N m",
+        )?;
+        check_range(
+            "safety.range_fault_margin",
+            self.range_fault_margin,
+            0.0,
+            1.0,
+            "in [0, 1] rad",
+        )?;
         check_positive("safety.velocity_limit", self.velocity_limit)?;
         check_non_negative("safety.pressure_max", self.pressure_max)?;
         check_non_negative("safety.motor_torque_limit", self.motor_torque_limit)?;

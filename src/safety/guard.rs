@@ -9,17 +9,31 @@
 //!    periods old (or a future one) is stale and that actuator is safe; with
 //!    `safe_together`, both are;
 //! 3. limits: pressure into [0, `pressure_max`], torque into +-`motor_torque_limit`;
-//! 4. the joint-angle rule: beyond `angle_min`/`angle_max` (or a limit switch) the PAM vents
+//! 4. braking: moving toward an end of the joint's range (`angle_min`, `angle_max`) fast
+//!    enough that `brake_torque` (against gravity there) only just stops it in time, the
+//!    motor's command is replaced by that brake (and the PAM vents toward `angle_max`);
+//! 5. the joint-angle rule: beyond `angle_min`/`angle_max` (or a limit switch) the PAM vents
 //!    and the motor may only push the arm back inside;
-//! 5. rate limits against the last applied command (the safe value is never rate limited).
+//! 6. rate limits against the last applied command (the safe value is never rate limited).
 //!
 //! Faults (e-stop, board fault bits, a reboot, over-velocity, no sensor data for
-//! `sensor_timeout`, a link error) latch: they deactivate the guard, and only
-//! [`Guard::clear_fault`] removes them, and only once the cause is gone.
+//! `sensor_timeout`, a link error, the joint past its range by `range_fault_margin`) latch:
+//! they deactivate the guard, and only [`Guard::clear_fault`] removes them, and only once
+//! the cause is gone. A latched fault makes both actuators safe (PAM vented, driver off),
+//! except a range fault: the sensors and the driver still work, so the motor damps the
+//! motion (within `brake_torque`, never pushing the joint further out) rather than let the
+//! arm fall.
 
 use super::config::SafetyConfig;
 use super::status::{Fault, GuardStatus, Limited, Mode};
 use crate::plant::Command;
+
+/// The damping a latched range fault applies [N m s/rad]: a falling arm (m g l = 16.5 N m)
+/// comes down at under 1 rad/s.
+const DAMPING: f64 = 20.0;
+
+/// Points along the way to an end of the range at which gravity's push is taken.
+const GRAVITY_POINTS: usize = 4;
 
 /// A command one controller offers, with the time of the sample it answers [s].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -72,6 +86,10 @@ pub struct Arbitration {
     pub pressure_range: (f64, f64),
     /// The motor's hardware limit [N m].
     pub motor_range: f64,
+    /// The arm's inertia [kg m^2] and gravity torque `m g l` [N m] (restoring), for the
+    /// braking distance near an end of the range.
+    pub inertia: f64,
+    pub mgl: f64,
 }
 
 /// The outputs of one step.
@@ -217,18 +235,36 @@ impl Guard {
                 s.theta_dot, self.safety.velocity_limit
             ));
         }
+        let sc = &self.safety;
+        let (lo, hi) = (
+            sc.angle_min - sc.range_fault_margin,
+            sc.angle_max + sc.range_fault_margin,
+        );
+        if !(lo..=hi).contains(&s.theta) {
+            return Err(format!(
+                "the joint is at {:.3} rad, past its range [{lo:.3}, {hi:.3}] (safety.angle_min, \
+                 angle_max and range_fault_margin): bring it back inside first",
+                s.theta
+            ));
+        }
         Ok(())
     }
 
     /// A valid sensor sample at the caller's monotonic time `now`. Latches the e-stop and
-    /// over-velocity always; board faults and a reboot while active.
+    /// over-velocity always; board faults, a reboot and the joint past its range (by
+    /// `range_fault_margin`) while active.
     pub fn sensor(&mut self, now: f64, s: &SensorSnapshot) {
         self.sample = Some(*s);
         self.last_alive = Some(now);
+        let sc = &self.safety;
+        let out_of_range = s.theta > sc.angle_max + sc.range_fault_margin
+            || s.theta < sc.angle_min - sc.range_fault_margin;
         if s.estop {
             self.latch(Fault::EStop);
         } else if !s.theta_dot.is_finite() || s.theta_dot.abs() > self.safety.velocity_limit {
             self.latch(Fault::OverVelocity);
+        } else if self.active && out_of_range {
+            self.latch(Fault::JointRange);
         } else if self.active && s.rebooted {
             self.latch(Fault::BoardRebooted);
         } else if self.active && s.board_faults != 0 {
@@ -336,6 +372,10 @@ impl Guard {
             status: GuardStatus { mode, ..status },
         };
         let d = match (self.fault, self.active) {
+            (Some(f), _) if f.damps() => self.damp(GuardStatus {
+                mode: Mode::Latched(f),
+                ..status
+            }),
             (Some(f), _) => safe(Mode::Latched(f), status),
             (None, false) => safe(Mode::Inactive, status),
             (None, true) => self.limit(&mut status),
@@ -345,6 +385,66 @@ impl Guard {
         }
         self.applied = d.command;
         d
+    }
+
+    /// The output while a fault that damps is latched: the PAM vented and the motor
+    /// damping the motion, within `brake_torque`, never pushing the joint further out of its
+    /// range.
+    fn damp(&self, status: GuardStatus) -> Decision {
+        let s = self.sample.unwrap_or_default();
+        let sc = &self.safety;
+        let limit = sc
+            .brake_torque
+            .min(sc.motor_torque_limit)
+            .min(self.arb.motor_range);
+        let mut torque = (-DAMPING * s.theta_dot).clamp(-limit, limit);
+        if s.theta > sc.angle_max {
+            torque = torque.min(0.0);
+        } else if s.theta < sc.angle_min {
+            torque = torque.max(0.0);
+        }
+        Decision {
+            command: Command {
+                pressure: Command::SAFE.pressure,
+                motor_torque: if torque.is_finite() { torque } else { 0.0 },
+            },
+            valve: false,
+            driver: true,
+            status,
+        }
+    }
+
+    /// Whether the joint, moving at `theta_dot` from `theta`, must brake now to stop before
+    /// the end of its range it moves toward: the distance it needs at the deceleration the
+    /// brake torque gives against gravity there, `v^2 / 2a`, reaches the distance left.
+    fn must_brake(&self, theta: f64, theta_dot: f64) -> bool {
+        let sc = &self.safety;
+        let edge = if theta_dot > 0.0 {
+            sc.angle_max
+        } else if theta_dot < 0.0 {
+            sc.angle_min
+        } else {
+            return false;
+        };
+        let left = (edge - theta) * theta_dot.signum();
+        if left <= 0.0 {
+            return true; // past the end and still moving out: stop it
+        }
+        // The most gravity pushes toward the end on the way there (restoring: -m g l sin
+        // theta pushes to +theta), from a few points along it.
+        let gravity_out = (0..=GRAVITY_POINTS)
+            .map(|i| theta + (edge - theta) * i as f64 / GRAVITY_POINTS as f64)
+            .map(|a| -self.arb.mgl * a.sin() * theta_dot.signum())
+            .fold(0.0, f64::max);
+        let brake = sc
+            .brake_torque
+            .min(sc.motor_torque_limit)
+            .min(self.arb.motor_range);
+        let decel = (brake - gravity_out) / self.arb.inertia.max(1e-9);
+        // A brake weaker than gravity there cannot stop the joint: brake anyway. One period
+        // of travel is added: the brake acts from the next sample.
+        decel <= 0.0
+            || theta_dot * theta_dot / (2.0 * decel) + theta_dot.abs() * self.arb.period >= left
     }
 
     fn limit(&self, status: &mut GuardStatus) -> Decision {
@@ -378,6 +478,16 @@ impl Guard {
             }
             v.clamp(-m_hi, m_hi)
         });
+        if torque.is_some() && self.must_brake(s.theta, s.theta_dot) {
+            lim.set(Limited::BRAKING);
+            let brake = sc.brake_torque.min(m_hi);
+            torque = Some(-brake * s.theta_dot.signum());
+            // The PAM pulls toward larger angles: it helps stop a fall toward angle_min, and
+            // vents toward angle_max.
+            if s.theta_dot > 0.0 && pressure.is_some() {
+                pressure = Some(0.0);
+            }
+        }
         let high = s.theta > sc.angle_max || s.limit_high;
         let low = s.theta < sc.angle_min || s.limit_low;
         if high || low {

@@ -18,6 +18,17 @@ pub enum Fault {
     OverVelocity,
     /// The link to the plant failed (a socket error, a plant that refused a command).
     Link,
+    /// The joint went past its range by `range_fault_margin`.
+    JointRange,
+}
+
+impl Fault {
+    /// Whether the guard keeps the motor driver on while this fault is latched, to damp the
+    /// motion (a joint-range fault: the sensors and the driver still work). Every other
+    /// fault switches both actuators off.
+    pub fn damps(&self) -> bool {
+        matches!(self, Fault::JointRange)
+    }
 }
 
 impl fmt::Display for Fault {
@@ -29,6 +40,10 @@ impl fmt::Display for Fault {
             Fault::BoardRebooted => write!(f, "the board rebooted"),
             Fault::OverVelocity => write!(f, "joint velocity over velocity_limit"),
             Fault::Link => write!(f, "plant link error"),
+            Fault::JointRange => write!(
+                f,
+                "the joint went past its range (safety.angle_min .. angle_max) by range_fault_margin"
+            ),
         }
     }
 }
@@ -54,6 +69,25 @@ pub enum Mode {
     },
 }
 
+impl Mode {
+    /// Its name in the bridge's diagnostics (key `mode`): `inactive`, `awaiting`,
+    /// `running`, `stale` or `latched`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Mode::Inactive => "inactive",
+            Mode::Awaiting => "awaiting",
+            Mode::Running => "running",
+            Mode::Stale { .. } => "stale",
+            Mode::Latched(_) => "latched",
+        }
+    }
+
+    /// Whether the bridge applies the controllers' commands (or waits for the first ones).
+    pub fn applies_commands(&self) -> bool {
+        matches!(self, Mode::Awaiting | Mode::Running | Mode::Stale { .. })
+    }
+}
+
 /// Which limits acted on this step's commands (bit set).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Limited(pub u16);
@@ -66,6 +100,8 @@ impl Limited {
     pub const BELOW_ANGLE_MIN: u16 = 1 << 4;
     pub const ABOVE_ANGLE_MAX: u16 = 1 << 5;
     pub const LIMIT_SWITCH: u16 = 1 << 6;
+    /// Braking: the motor's command replaced to stop the joint before an end of its range.
+    pub const BRAKING: u16 = 1 << 7;
 
     pub fn has(self, bit: u16) -> bool {
         self.0 & bit != 0
@@ -80,7 +116,7 @@ impl Limited {
 
 impl fmt::Display for Limited {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        const NAMES: [(u16, &str); 7] = [
+        const NAMES: [(u16, &str); 8] = [
             (Limited::PRESSURE_CLAMPED, "pressure clamped to its limit"),
             (Limited::MOTOR_CLAMPED, "motor torque clamped to its limit"),
             (Limited::PRESSURE_RATE, "pressure rate limited"),
@@ -94,6 +130,7 @@ impl fmt::Display for Limited {
                 "above angle_max: PAM vented, motor may only push down",
             ),
             (Limited::LIMIT_SWITCH, "limit switch: PAM vented"),
+            (Limited::BRAKING, "braking to stop inside the joint's range"),
         ];
         let mut first = true;
         for (bit, name) in NAMES {
@@ -148,6 +185,10 @@ impl fmt::Display for GuardStatus {
             Mode::Awaiting => write!(
                 f,
                 "active: waiting for the controllers' first commands; PAM vented, motor off"
+            )?,
+            Mode::Latched(fault) if fault.damps() => write!(
+                f,
+                "fault latched: {fault}; PAM vented, the motor damping the motion until clear_fault"
             )?,
             Mode::Latched(fault) => write!(
                 f,

@@ -121,11 +121,11 @@ struct Cli {
     limit_high: f64,
 
     /// Board watchdog: no valid command for this long vents the PAM, disables the driver
-    /// and latches [ms].
+    /// and latches [ms] (10 periods at 250 Hz: random loss of 10 % each way does not trip it)
     #[arg(
         long,
         value_name = "MS",
-        default_value_t = 12.0,
+        default_value_t = 40.0,
         allow_negative_numbers = true
     )]
     watchdog_ms: f64,

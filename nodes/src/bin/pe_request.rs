@@ -53,8 +53,8 @@ struct Cli {
     /// Print the result as one JSON object.
     #[arg(long, global = true)]
     json: bool,
-    /// Before asking, wait until the arm is at rest (|theta_dot| < 0.02 rad/s for 0.5 s of
-    /// plant time), so the plan starts from a still arm.
+    /// Do not wait, before asking, until the arm is at rest (its angle within 0.01 rad for
+    /// 0.5 s of plant time, `pe_hybrid::rest`), so that the plan starts from a still arm.
     #[arg(long, global = true)]
     no_settle: bool,
     /// Give up after this long [s] of wall time.
@@ -263,20 +263,17 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
         .map_err(|_| timeout("the planner's ~/execute_task action"))?;
     }
     if !cli.no_execute && !cli.no_settle {
-        let mut still_since: Option<f64> = None;
+        // From the angle, not the velocity: over the hardware path the encoder's quantization
+        // alone puts more noise on a velocity than a threshold for rest allows.
+        let mut rest = pe_hybrid::rest::RestDetector::default();
         loop {
             match tokio::time::timeout_at(deadline, states.next()).await {
                 Ok(Some(Ok((m, _)))) => {
-                    let t = to_seconds(&m.header.stamp);
-                    let moving = m
-                        .velocity
-                        .first()
-                        .is_none_or(|v| v.is_nan() || v.abs() >= 0.02);
-                    match (moving, still_since) {
-                        (true, _) => still_since = None,
-                        (false, None) => still_since = Some(t),
-                        (false, Some(s)) if t - s >= 0.5 => break,
-                        _ => {}
+                    if let Some(&theta) = m.position.first() {
+                        rest.push(to_seconds(&m.header.stamp), theta);
+                    }
+                    if rest.at_rest() {
+                        break;
                     }
                 }
                 Ok(_) => continue,

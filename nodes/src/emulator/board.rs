@@ -23,7 +23,10 @@ const MAX_IN_FLIGHT: usize = 4096;
 pub struct BoardConfig {
     /// Sensor packet rate [Hz]. Default 250.
     pub rate_hz: f64,
-    /// No valid command for this long trips the watchdog [ms]. Default 12 (3 periods).
+    /// No valid command for this long trips the watchdog [ms]. Default 40 (10 periods at
+    /// 250 Hz): a link losing 10 % of its datagrams each way does not trip it in a minute,
+    /// where 12 ms trips 14 times a minute at 5 % (`launch_scripts/watchdog_loss.sh`); a dead
+    /// link trips it within 44 ms (checked at each period's start).
     pub watchdog_ms: f64,
     /// A command answering a sensor packet more than this many packets older than the
     /// newest one is stale. Default 3.
@@ -46,7 +49,7 @@ impl Default for BoardConfig {
     fn default() -> Self {
         Self {
             rate_hz: 250.0,
-            watchdog_ms: 12.0,
+            watchdog_ms: 40.0,
             max_command_age: 3,
             delay_ms: 0.0,
             adc_noise: 0.0,
@@ -707,7 +710,19 @@ mod tests {
 
     /// A board that has been re-armed and is running with both outputs enabled.
     fn running() -> (Board, Host) {
-        let mut b = board(BoardConfig::default());
+        running_with(BoardConfig::default())
+    }
+
+    /// A running board with a 12 ms (3-period) watchdog, to test the watchdog's rule.
+    fn running_12ms() -> (Board, Host) {
+        running_with(BoardConfig {
+            watchdog_ms: 12.0,
+            ..BoardConfig::default()
+        })
+    }
+
+    fn running_with(config: BoardConfig) -> (Board, Host) {
+        let mut b = board(config);
         let mut h = Host { sequence: 0 };
         h.period(&mut b, 0, 0.0, 0.0);
         for _ in 0..5 {
@@ -784,7 +799,7 @@ mod tests {
     /// 12 ms after the last valid command; the outputs are safe for that whole period.
     #[test]
     fn watchdog_trips_after_three_missed_commands() {
-        let (mut b, mut h) = running();
+        let (mut b, mut h) = running_12ms();
         let mut tripped_at = None;
         for k in 1..=5 {
             b.sensor_packet(); // unanswered
@@ -818,10 +833,27 @@ mod tests {
         assert_eq!(b.outputs().enable, BOTH);
     }
 
+    /// The default watchdog: nine missed commands in a row do not trip it, ten do.
+    #[test]
+    fn the_default_watchdog_trips_after_ten_missed_commands() {
+        let (mut b, mut h) = running();
+        for _ in 0..9 {
+            b.sensor_packet();
+            b.step();
+        }
+        assert!(!b.watchdog_latched());
+        h.period(&mut b, BOTH, 0.3, 5.0);
+        for k in 1..=10 {
+            b.sensor_packet();
+            b.step();
+            assert_eq!(b.watchdog_latched(), k == 10, "after {k} missed commands");
+        }
+    }
+
     /// Two missed commands in a row do not trip it.
     #[test]
     fn watchdog_tolerates_two_missed_commands() {
-        let (mut b, mut h) = running();
+        let (mut b, mut h) = running_12ms();
         for _ in 0..10 {
             b.sensor_packet();
             b.step();

@@ -5,6 +5,14 @@
 use crate::report::execution_score::{ExecutionScore, PhaseTimes, Scorer};
 use pe_hybrid::control::PlannedTrajectory;
 use pe_hybrid::phases::Phase;
+use pe_hybrid::rest::RestDetector;
+
+/// An execution is complete once, after its last plan's steps, the arm is at rest within
+/// this of that plan's last angle (held there, or lowered and hanging) [rad].
+pub const SETTLED_WITHIN: f64 = 0.1;
+
+/// ... and it is aborted if that has not happened this long after those steps [s].
+pub const SETTLE_TIMEOUT: f64 = 5.0;
 use pe_hybrid_msgs::{end_reason, ExecuteTaskFeedback, ExecuteTaskResult, HybridTrajectory};
 
 /// The scorer's RMS is NaN before the first scored sample; the messages carry 0 then.
@@ -46,6 +54,8 @@ pub struct Execution {
     ending: Option<Ending>,
     /// The latest joint state: (t, theta).
     last: Option<(f64, f64)>,
+    /// The recent angles: whether the arm has come to rest.
+    rest: RestDetector,
 }
 
 impl Execution {
@@ -58,6 +68,7 @@ impl Execution {
             report,
             ending: None,
             last: None,
+            rest: RestDetector::default(),
         }
     }
 
@@ -92,6 +103,7 @@ impl Execution {
             self.scorer.joint_state(t, theta, theta_dot);
         }
         self.last = Some((t, theta));
+        self.rest.push(t, theta);
     }
 
     /// A motor command of this plan (or of its controlled end) at `t`.
@@ -116,10 +128,32 @@ impl Execution {
             .unwrap_or(&self.plan)
     }
 
-    /// Whether it is over at plant time `t`: the last plan's steps are behind (a plan that
-    /// holds its end, or a swing-up held up by the LQR, is over at its last step too).
+    /// Whether its plans are over at plant time `t`: the last plan's steps are behind (a
+    /// plan that holds its end is over at its last step too).
     pub fn over(&self, t: f64) -> bool {
         t >= self.last_plan().end()
+    }
+
+    /// Whether it is complete at `t`: its plans over, and the arm at rest within
+    /// [`SETTLED_WITHIN`] of the last plan's last angle (held there, or hanging at rest).
+    pub fn settled(&self, t: f64) -> bool {
+        let last = self.last_plan().states.last().map(|x| x[0]);
+        self.over(t) && last.is_some_and(|a| self.rest.at_rest_near(a, SETTLED_WITHIN))
+    }
+
+    /// Why it cannot complete, once [`SETTLE_TIMEOUT`] has passed after its plans without
+    /// the arm settling: where the arm is against where the plan left it.
+    pub fn unsettled(&self, t: f64) -> Option<String> {
+        let end = self.last_plan().end();
+        if t < end + SETTLE_TIMEOUT || self.settled(t) {
+            return None;
+        }
+        let planned = self.last_plan().states.last().map_or(f64::NAN, |x| x[0]);
+        let at = self.rest.latest().unwrap_or(f64::NAN);
+        Some(format!(
+            "the arm did not come to rest within {SETTLED_WITHIN} rad of {planned:.3} rad, where              the plan left it, in the {SETTLE_TIMEOUT} s after its end: it is at {at:.3} rad{}",
+            if self.rest.at_rest() { ", at rest" } else { ", moving" }
+        ))
     }
 
     /// The feedback now.
@@ -140,7 +174,7 @@ impl Execution {
         };
         let (phase, theta_ref, progress) = match plan.step_at(t) {
             _ if self.over(t) => (
-                "done",
+                if self.settled(t) { "done" } else { "settling" },
                 self.last_plan().states.last().map_or(theta, |x| x[0]),
                 1.0,
             ),
@@ -319,13 +353,37 @@ mod tests {
     }
 
     #[test]
-    fn an_execution_run_to_its_end_succeeds() {
+    fn an_execution_run_to_its_end_succeeds_once_the_arm_is_at_rest() {
         let (p, msg) = plan(3, 0.0, 50);
         let mut e = Execution::new(p, &msg, SolveReport::default());
         e.joint_state(0.5, 0.5, 0.0);
-        assert!(e.over(0.5));
+        assert!(e.over(0.5) && !e.settled(0.5));
+        assert_eq!(e.feedback().phase, "settling");
+        // At rest where the plan left it (0.5 rad) for the whole window.
+        for k in 0..150 {
+            e.joint_state(0.5 + k as f64 * 0.004, 0.5, 0.0);
+        }
+        assert!(e.settled(1.1));
         assert_eq!(e.feedback().phase, "done");
         let r = e.result();
         assert!(r.success && r.end_reason == "completed" && r.stop_plan_id == 0);
+    }
+
+    #[test]
+    fn an_arm_that_does_not_settle_where_the_plan_left_it_is_named() {
+        let (p, msg) = plan(3, 0.0, 50);
+        let mut e = Execution::new(p, &msg, SolveReport::default());
+        // Falling from 0.5 rad after the plan, as an arm nobody holds.
+        for k in 0..2000 {
+            let t = 0.5 + k as f64 * 0.004;
+            e.joint_state(t, 0.5 * (3.0 * t).cos(), 0.0);
+        }
+        assert!(!e.settled(8.5));
+        assert!(e.unsettled(5.4).is_none(), "not before the timeout");
+        let why = e.unsettled(8.5).unwrap();
+        assert!(
+            why.contains("did not come to rest") && why.contains("moving"),
+            "{why}"
+        );
     }
 }

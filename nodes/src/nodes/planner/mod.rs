@@ -6,12 +6,14 @@
 //! the `~/execute_task` action (plan, execute, feedback, cancel, result) and `~/stop`
 //! ([`serve`]).
 
+mod bridge_status;
 mod mpc_loop;
 mod serve;
 pub use serve::run;
 
 use crate::convert::{excite_msg, trajectory_msg};
 use crate::ros::params::NodeParams;
+use pe_hybrid::admission::Envelope;
 use pe_hybrid::identify::excite::{Excitation, ExciteSettings};
 use pe_hybrid::identify::excite_plan::excite_plan;
 use pe_hybrid::model::ModelParams;
@@ -210,8 +212,72 @@ fn interpret_excite(
     Ok(s)
 }
 
-/// Checks a request and turns it into what to plan.
-pub fn interpret(req: &PlanTrajectoryRequest, params: &PlannerParams) -> Result<Request, String> {
+/// Every numeric field of a request, used by its task or not: finite and inside the range
+/// it has where a task uses it, so that an absurd value is refused by name wherever it is.
+fn check_fields(req: &PlanTrajectoryRequest, params: &PlannerParams) -> Result<(), String> {
+    let longest = params.max_duration.max(MAX_EXCITE_DURATION);
+    for (field, value, lo, hi, unit) in [
+        ("frequency", req.frequency, 0.0, 50.0, "Hz"),
+        ("amplitude", req.amplitude, 0.0, 3.2, "rad"),
+        ("offset", req.offset, -3.2, 3.2, "rad"),
+        ("target_angle", req.target_angle, -10.0, 10.0, "rad"),
+        ("duration", req.duration, 0.0, longest, "s"),
+    ] {
+        if !(value.is_finite() && (lo..=hi).contains(&value)) {
+            return Err(format!(
+                "`{field}` = {value} must be a finite number in [{lo}, {hi}] {unit} (0 = the default)"
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The fields a task does not use that were set anyway: they are ignored, and the reply
+/// says so.
+pub fn ignored_fields(req: &PlanTrajectoryRequest) -> Vec<String> {
+    let unused: &[(&str, f64)] = match req.task.as_str() {
+        "swing" => &[("target_angle", req.target_angle)],
+        "swing_up" => &[
+            ("frequency", req.frequency),
+            ("amplitude", req.amplitude),
+            ("offset", req.offset),
+        ],
+        _ => &[],
+    };
+    unused
+        .iter()
+        .filter(|(_, v)| *v != 0.0)
+        .map(|(k, v)| format!("`{k}` = {v} (the {} task does not use it)", req.task))
+        .collect()
+}
+
+/// Checks a request and turns it into what to plan: its fields, then what it asks of the
+/// arm (`envelope`: the joint's range and what holds it, docs/model.md §12).
+pub fn interpret(
+    req: &PlanTrajectoryRequest,
+    params: &PlannerParams,
+    envelope: &Envelope,
+) -> Result<Request, String> {
+    check_fields(req, params)?;
+    let request = interpret_fields(req, params)?;
+    match &request {
+        Request::Plan(p) => {
+            let (preset, overrides) = &**p;
+            let spec = preset
+                .to_spec(overrides)
+                .map_err(|e| format!("{e}"))?
+                .executed_from(State::zeros(), params.phases);
+            envelope.check(&spec, &params.model)?;
+        }
+        Request::Excite(s) => envelope.check_excite(s)?,
+    }
+    Ok(request)
+}
+
+fn interpret_fields(
+    req: &PlanTrajectoryRequest,
+    params: &PlannerParams,
+) -> Result<Request, String> {
     if req.mpc && !req.execute {
         return Err(
             "`mpc` = true needs `execute` = true: a receding horizon re-plans from the arm's state while it runs"
@@ -387,6 +453,14 @@ mod tests {
             frequency: 2.0,
             ..Default::default()
         }
+    }
+
+    fn envelope() -> Envelope {
+        Envelope::new(&pe_hybrid::safety::SafetyConfig::default(), 30.0)
+    }
+
+    fn interpret(r: &PlanTrajectoryRequest, p: &PlannerParams) -> Result<Request, String> {
+        super::interpret(r, p, &envelope())
     }
 
     #[test]

@@ -8,8 +8,9 @@
 //!
 //! [`PlanFollower`]: pe_hybrid::control::PlanFollower
 
+use super::bridge_status::BridgeStatus;
 use super::mpc_loop::{CycleStats, MpcOutput, MpcOutputs, MpcThread};
-use super::{failure, interpret, solve, ArmState, PlannerParams, Request, Solved};
+use super::{failure, ignored_fields, interpret, solve, ArmState, PlannerParams, Request, Solved};
 use crate::convert::{joint_trajectory_msg, planned_trajectory, policy_msg, trajectory_msg};
 use crate::nodes::execution::{Execution, SolveReport};
 use crate::nodes::{shutdown_signal, NodeError};
@@ -18,9 +19,12 @@ use crate::ros::time::{to_seconds, to_time};
 use crate::ros::{qos, Logger, RosNode};
 use crate::topics;
 use futures::{FutureExt, StreamExt};
+use pe_hybrid::admission::Envelope;
 use pe_hybrid::control::PlannedTrajectory;
 use pe_hybrid::plan::plan;
 use pe_hybrid::preset::{Overrides, Preset};
+use pe_hybrid::rest::RestDetector;
+use pe_hybrid::safety::SafetyConfig;
 use pe_hybrid::stopping::{predicted_state, stop_task};
 use pe_hybrid::State;
 use pe_hybrid_msgs::*;
@@ -30,6 +34,19 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 type Server = AsyncActionServer<ExecuteTaskGoal, ExecuteTaskResult, ExecuteTaskFeedback>;
+
+/// A goal accepted while the arm moved with no plan in force: it waits for the arm to come
+/// to rest before it is planned (from a state that is not stale), at most [`REST_WAIT`].
+struct Waiting {
+    handle: ExecutingGoalHandle<ExecuteTaskGoal>,
+    request: Request,
+    mpc: bool,
+    /// Plant time it came.
+    since: f64,
+}
+
+/// How long a goal waits for the arm to come to rest [s of plant time].
+const REST_WAIT: f64 = 10.0;
 
 /// The plan the controllers follow, and its swing's `(frequency, amplitude, offset)`.
 struct Running {
@@ -184,7 +201,14 @@ struct Planner {
     /// takes over at its start: until then the one before it runs).
     sent: Vec<Running>,
     goal: Option<(ExecutingGoalHandle<ExecuteTaskGoal>, Execution)>,
+    waiting: Option<Waiting>,
     mpc: Option<MpcRun>,
+    /// The plant bridge's safety limits (from its suite block): the joint's range.
+    safety: SafetyConfig,
+    /// The plant bridge's status (from its diagnostics).
+    bridge: Option<BridgeStatus>,
+    /// The arm's recent angles: whether it is at rest.
+    rest: RestDetector,
     /// The outputs of an MPC thread just started, for the loop to read.
     new_mpc: Option<MpcOutputs>,
 }
@@ -195,8 +219,27 @@ impl Planner {
         self.next_id
     }
 
+    /// What tasks may ask of the arm: its range (the bridge's), and the gentle limit holds
+    /// stay within.
+    fn envelope(&self, params: &PlannerParams) -> Envelope {
+        Envelope::new(&self.safety, params.phases.lead_in_motor_limit)
+    }
+
+    /// Whether the arm moves with no plan in force (a fall, a push, a fault's release): a
+    /// goal then waits for it to come to rest, and a plan request to execute is refused.
+    fn moving_freely(&self) -> bool {
+        let now = self.arm.map_or(0.0, |a| a.stamp);
+        !self.in_force(now) && !self.rest.at_rest()
+    }
+
     /// Why an execution cannot start now, naming what is missing.
     fn cannot_execute(&self, params: &PlannerParams) -> Option<String> {
+        if let Some(b) = self.bridge.as_ref().filter(|b| !b.applies_commands()) {
+            return Some(format!(
+                "cannot execute: the plant bridge does not apply commands ({}: {})",
+                b.mode, b.message
+            ));
+        }
         let fresh = self
             .arm
             .filter(|a| a.received.elapsed().as_secs_f64() <= params.state_timeout);
@@ -307,6 +350,8 @@ impl Planner {
         let x0 = self.state_at(t_guess);
         let swing = swing_of(&request);
         let solved = solve_off(request, x0, params).await?;
+        self.envelope(params)
+            .check_plan(&solved.msg.theta, solved.msg.dt)?;
         let t_s = if splice {
             t_guess
         } else {
@@ -455,7 +500,18 @@ impl Planner {
         // loop is here), and the MPC ends before the controlled end does: a later policy
         // would replace it. An execution already in its controlled end keeps its MPC, which
         // runs on to the end.
-        let stop = solve_stop(&self.sent, t_s, &arm, params).await?;
+        let stop = match solve_stop(&self.sent, t_s, &arm, params).await {
+            Ok(s) => s,
+            Err(e) => {
+                // No controlled end: the plan in force runs on to its own end (or hold), and
+                // the goal ends for `reason` then, never as completed.
+                if let Some((_, g)) = self.goal.as_mut() {
+                    g.cut(reason, t_s, None);
+                    g.note(&format!("no controlled end could be planned ({e})"));
+                }
+                return Err(e);
+            }
+        };
         let what = match stop {
             None => {
                 if let Some((_, e)) = self.goal.as_mut() {
@@ -544,7 +600,7 @@ impl Planner {
     {
         let params = self.rn.params();
         let stamp = self.arm.map_or(0.0, |a| a.stamp);
-        let request = match interpret(req, &params) {
+        let request = match interpret(req, &params, &self.envelope(&params)) {
             Ok(r) => r,
             Err(message) => {
                 self.log.warn(&format!("rejected request: {message}"));
@@ -570,11 +626,23 @@ impl Planner {
                 self.log.warn(&message);
                 return failure(message);
             }
+            if self.moving_freely() {
+                let message = "cannot execute: the arm is moving with no plan in force; call \
+                               again once it has come to rest (an action goal waits for it)"
+                    .to_string();
+                self.log.warn(&message);
+                return failure(message);
+            }
             self.execute(request, req.mpc, &params, js)
                 .await
                 .map(|(solved, plan)| (solved, plan.plan_id, Some(plan.start)))
         } else {
-            match solve_off(request, None, &params).await {
+            let envelope = self.envelope(&params);
+            match solve_off(request, None, &params).await.and_then(|solved| {
+                envelope
+                    .check_plan(&solved.msg.theta, solved.msg.dt)
+                    .map(|()| solved)
+            }) {
                 Err(e) => Err(e),
                 Ok(solved) => {
                     let id = self.new_id();
@@ -588,15 +656,21 @@ impl Planner {
         match outcome {
             Err(e) => failure(e),
             Ok((p, id, start)) => {
+                let ignored = ignored_fields(req);
                 let message = format!(
-                    "{}: {} steps, cost {:.6e}, {} iterations, {:.1} ms, {}{}",
+                    "{}: {} steps, cost {:.6e}, {} iterations, {:.1} ms, {}{}{}",
                     p.what,
                     p.n_steps,
                     p.cost,
                     p.iterations,
                     p.solve_ms,
                     p.stop,
-                    start.map_or(String::new(), |s| format!(", executing at t = {s:.3} s"))
+                    start.map_or(String::new(), |s| format!(", executing at t = {s:.3} s")),
+                    if ignored.is_empty() {
+                        String::new()
+                    } else {
+                        format!("; ignored: {}", ignored.join(", "))
+                    }
                 );
                 self.log.info(&message);
                 self.diag.report(
@@ -631,9 +705,101 @@ impl Planner {
         }
     }
 
-    /// The running goal's result, when it is over at `t`.
+    /// Sends the controllers a plan that ends at once, so that they drop what they follow
+    /// (the bridge stopped applying commands: when it is activated again, no plan of before
+    /// may act on an arm that has moved since).
+    async fn release(&mut self, params: &PlannerParams) {
+        self.end_mpc("the plant bridge stopped applying commands");
+        let Some(a) = self.arm else { return };
+        let id = self.new_id();
+        let start = self.takeover_time(params);
+        let msg = crate::convert::release_msg(id, start, params.model.dt, a.theta);
+        match self.out.publish(msg).await {
+            Ok(()) => self.sent.clear(),
+            Err(e) => self
+                .log
+                .warn(&format!("could not release the controllers: {e}")),
+        }
+    }
+
+    /// Plans and starts `executing`; a goal it preempts ends once its plan is out, from its
+    /// start (if the new one fails, the old one goes on).
+    async fn begin_goal<S, X, E>(
+        &mut self,
+        executing: ExecutingGoalHandle<ExecuteTaskGoal>,
+        request: Request,
+        mpc: bool,
+        params: &PlannerParams,
+        js: &mut S,
+    ) where
+        S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
+    {
+        let gid = executing.goal_id();
+        let old = self.goal.take();
+        self.start_goal(executing, request, mpc, params, js).await;
+        match (old, self.goal.as_ref().map(|(_, e)| e.plan.start)) {
+            (Some((h, mut e)), Some(t_s)) => {
+                let status = match e.ending() {
+                    // Already ending (canceled, stopped): it keeps its reason.
+                    Some(end_reason::CANCELED) => GoalEndStatus::Canceled,
+                    Some(_) => GoalEndStatus::Aborted,
+                    None => {
+                        e.cut(end_reason::PREEMPTED, t_s, None);
+                        GoalEndStatus::Aborted
+                    }
+                };
+                self.log
+                    .info(&format!("goal {:?} preempted by goal {gid:?}", h.goal_id()));
+                send_result(&self.server, h, status, e.result(), self.log.clone());
+            }
+            (Some(old), None) => self.goal = Some(old),
+            (None, _) => {}
+        }
+    }
+
+    /// Ends the goal waiting for rest, if any, for `why`, with `status`.
+    fn end_waiting(&mut self, status: GoalEndStatus, reason: &str, why: &str) {
+        if let Some(w) = self.waiting.take() {
+            self.log.warn(&format!(
+                "goal {:?} ended before it started: {why}",
+                w.handle.goal_id()
+            ));
+            let mut r = Execution::aborted(why.to_string());
+            r.end_reason = reason.into();
+            send_result(&self.server, w.handle, status, r, self.log.clone());
+        }
+    }
+
+    /// Ends the running goal at once as aborted, for `why` (the bridge stopped applying
+    /// commands: nothing the planner sends can act).
+    fn abort_goal(&mut self, why: &str) {
+        let Some((h, mut e)) = self.goal.take() else {
+            return;
+        };
+        if self.mpc.as_ref().map(|m| m.thread.plan_id) == Some(e.plan_id()) {
+            self.end_mpc("the execution was aborted");
+        }
+        let t = self.arm.map_or(0.0, |a| a.stamp);
+        if e.ending().is_none() {
+            e.cut(end_reason::ABORTED, t, None);
+        }
+        e.note(why);
+        self.log
+            .error(&format!("goal {:?} aborted: {why}", h.goal_id()));
+        let mut r = e.result();
+        r.success = false;
+        r.end_reason = end_reason::ABORTED.into();
+        send_result(&self.server, h, GoalEndStatus::Aborted, r, self.log.clone());
+    }
+
+    /// The running goal's result, when it is complete at `t` (its plans over and the arm at
+    /// rest or held), or aborted when the arm does not settle.
     fn finish_goal_if_over(&mut self, t: f64) {
-        if !self.goal.as_ref().is_some_and(|(_, e)| e.over(t)) {
+        if let Some(why) = self.goal.as_ref().and_then(|(_, e)| e.unsettled(t)) {
+            self.abort_goal(&why);
+            return;
+        }
+        if !self.goal.as_ref().is_some_and(|(_, e)| e.settled(t)) {
             return;
         }
         let goal_plan = self.goal.as_ref().map(|(_, e)| e.plan_id());
@@ -704,6 +870,13 @@ pub async fn run() -> Result<(), NodeError> {
     let suite_sub = rn
         .subscription::<StringMsg>(topics::SUITE, qos::latched())
         .map_err(cfg)?;
+    let diag_sub = rn
+        .subscription::<DiagnosticArray>("/diagnostics", qos::reliable(100))
+        .map_err(cfg)?;
+    let bridge_name = rn
+        .names
+        .resolve("plant_bridge")
+        .map_err(|e| cfg(e.to_string()))?;
     let diag = rn.diagnostics().map_err(cfg)?;
     rn.spin().map_err(cfg)?;
     let log = rn.logger.clone();
@@ -725,6 +898,7 @@ pub async fn run() -> Result<(), NodeError> {
     let mut requests = Box::pin(plan_server.receive_request_stream());
     let mut stops = Box::pin(stop_server.receive_request_stream());
     let mut suites = Box::pin(suite_sub.async_stream());
+    let mut diags = Box::pin(diag_sub.async_stream());
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
     let mut p = Planner {
@@ -740,8 +914,12 @@ pub async fn run() -> Result<(), NodeError> {
         suite_seen: false,
         sent: Vec::new(),
         goal: None,
+        waiting: None,
         mpc: None,
         new_mpc: None,
+        safety: SafetyConfig::default(),
+        bridge: None,
+        rest: RestDetector::default(),
     };
     let mut mpc_rx: Option<MpcOutputs> = None;
     p.diag.report(DiagnosticStatus::OK, "ready", &[], 0.0);
@@ -792,8 +970,27 @@ pub async fn run() -> Result<(), NodeError> {
                         }
                         p.mismatch = d;
                         p.suite_seen = true;
+                        if let Some(safety) = serde_json::from_str::<pe_hybrid::suite::SuiteBlock>(&m.data).ok().and_then(|b| b.safety) {
+                            p.safety = safety;
+                        }
                     }
                     Err(e) => p.log.warn(&format!("unreadable suite block from the plant bridge: {e}")),
+                }
+            }
+            Some(Ok((m, _))) = diags.next() => {
+                let Some(status) = BridgeStatus::from_diagnostics(&m, &bridge_name) else { continue };
+                let stopped = !status.applies_commands()
+                    && p.bridge.as_ref().is_none_or(|b| b.applies_commands());
+                p.bridge = Some(status.clone());
+                if stopped {
+                    let why = format!("the plant bridge stopped applying commands ({}: {})", status.mode, status.message);
+                    let running = p.goal.is_some() || p.waiting.is_some() || !p.sent.is_empty();
+                    p.abort_goal(&why);
+                    p.end_waiting(GoalEndStatus::Aborted, end_reason::ABORTED, &why);
+                    if running {
+                        let params = p.rn.params();
+                        p.release(&params).await;
+                    }
                 }
             }
             Some(Ok((m, _))) = js.next() => {
@@ -808,6 +1005,7 @@ pub async fn run() -> Result<(), NodeError> {
                         received: Instant::now(),
                     };
                     p.arm = Some(a);
+                    p.rest.push(a.stamp, a.theta);
                     if let Some(m) = &p.mpc {
                         m.thread.send(a.stamp, State::new(a.theta, a.theta_dot, a.pam_torque.max(0.0)));
                     }
@@ -815,6 +1013,15 @@ pub async fn run() -> Result<(), NodeError> {
                         e.joint_state(a.stamp, a.theta, a.theta_dot);
                     }
                     p.finish_goal_if_over(a.stamp);
+                    if p.waiting.as_ref().is_some_and(|w| a.stamp - w.since > REST_WAIT) {
+                        let why = format!("the arm did not come to rest within {REST_WAIT} s (it moves with no plan in force): nothing was planned");
+                        p.end_waiting(GoalEndStatus::Aborted, end_reason::ABORTED, &why);
+                    } else if p.waiting.is_some() && p.rest.at_rest() {
+                        let w = p.waiting.take().expect("checked");
+                        let params = p.rn.params();
+                        p.log.info(&format!("goal {:?}: the arm is at rest, planning it", w.handle.goal_id()));
+                        p.begin_goal(w.handle, w.request, w.mpc, &params, &mut js).await;
+                    }
                 }
             }
             _ = feedback.tick() => {
@@ -831,6 +1038,16 @@ pub async fn run() -> Result<(), NodeError> {
                     r.end_reason = end_reason::ABORTED.into();
                     r.message = format!("{}; {why}", r.message);
                     send_result(&server, h, GoalEndStatus::Aborted, r, p.log.clone());
+                } else if let Some(w) = &p.waiting {
+                    let f = ExecuteTaskFeedback {
+                        phase: "waiting_for_rest".into(),
+                        time: p.arm.map_or(0.0, |a| a.stamp),
+                        theta: p.arm.map_or(0.0, |a| a.theta),
+                        ..Default::default()
+                    };
+                    if let Err(err) = server.publish_feedback(w.handle.clone(), f).await {
+                        p.log.debug(&format!("feedback not published: {err:?}"));
+                    }
                 } else if let Some((h, e)) = &p.goal {
                     // ros2-client publishes feedback only for goals that are executing, not
                     // for one being canceled.
@@ -846,7 +1063,8 @@ pub async fn run() -> Result<(), NodeError> {
                 let gid = handle.goal_id();
                 let Some(goal) = server.get_new_goal(handle.clone()) else { continue };
                 let params = p.rn.params();
-                let refusal = match interpret(&goal_request(&goal), &params) {
+                let envelope = p.envelope(&params);
+                let refusal = match interpret(&goal_request(&goal), &params, &envelope) {
                     Err(e) => Some(e),
                     Ok(_) if p.goal.is_some() && params.busy_goal == "reject" => Some(format!(
                         "goal {} is executing (parameter busy_goal = reject): cancel it first",
@@ -864,7 +1082,10 @@ pub async fn run() -> Result<(), NodeError> {
                     }
                     continue;
                 }
-                let request = interpret(&goal_request(&goal), &params).expect("checked above");
+                let request = interpret(&goal_request(&goal), &params, &envelope).expect("checked above");
+                for field in ignored_fields(&goal_request(&goal)) {
+                    p.log.info(&format!("goal {gid:?}: ignored {field}"));
+                }
                 let accepted = match server.accept_goal(handle).await {
                     Ok(a) => a,
                     Err(e) => { p.log.error(&format!("goal {gid:?}: could not accept it: {e:?}")); continue; }
@@ -873,30 +1094,27 @@ pub async fn run() -> Result<(), NodeError> {
                     Ok(x) => x,
                     Err(e) => { p.log.error(&format!("goal {gid:?}: could not start it: {e:?}")); continue; }
                 };
-                // A preempted goal ends once the new goal's plan is out, from its start; if
-                // the new one fails, the old one goes on.
-                let old = p.goal.take();
-                p.start_goal(executing, request, goal.mpc, &params, &mut js).await;
-                match (old, p.goal.as_ref().map(|(_, e)| e.plan.start)) {
-                    (Some((h, mut e)), Some(t_s)) => {
-                        let status = match e.ending() {
-                            // Already ending (canceled, stopped): it keeps its reason.
-                            Some(end_reason::CANCELED) => GoalEndStatus::Canceled,
-                            Some(_) => GoalEndStatus::Aborted,
-                            None => {
-                                e.cut(end_reason::PREEMPTED, t_s, None);
-                                GoalEndStatus::Aborted
-                            }
-                        };
-                        p.log.info(&format!("goal {:?} preempted by goal {gid:?}", h.goal_id()));
-                        send_result(&server, h, status, e.result(), p.log.clone());
-                    }
-                    (Some(old), None) => p.goal = Some(old),
-                    (None, _) => {}
+                // A goal waiting for rest is replaced by this one.
+                p.end_waiting(GoalEndStatus::Aborted, end_reason::PREEMPTED, &format!("preempted by goal {gid:?} before the arm came to rest"));
+                if p.moving_freely() {
+                    // Not from a moving arm's stale state: wait for rest, then plan.
+                    p.log.info(&format!("goal {gid:?} waits for the arm to come to rest (at most {REST_WAIT} s)"));
+                    let since = p.arm.map_or(0.0, |a| a.stamp);
+                    p.waiting = Some(Waiting { handle: executing, request, mpc: goal.mpc, since });
+                    continue;
                 }
+                p.begin_goal(executing, request, goal.mpc, &params, &mut js).await;
             }
             r = server.receive_cancel_request() => {
                 let Ok(cancel) = r else { continue };
+                let waiting = p.waiting.as_ref().map(|w| w.handle.goal_id()).filter(|id| cancel.contains_goal(id));
+                if let Some(id) = waiting {
+                    if let Err(e) = server.respond_to_cancel_requests(&cancel, std::iter::once(id)).await {
+                        p.log.warn(&format!("could not answer a cancel request: {e:?}"));
+                    }
+                    p.end_waiting(GoalEndStatus::Canceled, end_reason::CANCELED, "canceled before the arm came to rest: nothing was planned");
+                    continue;
+                }
                 let mine = p.goal.as_ref().map(|(h, _)| h.goal_id()).filter(|id| cancel.contains_goal(id));
                 let ids: Vec<_> = mine.into_iter().collect();
                 if let Err(e) = server.respond_to_cancel_requests(&cancel, ids.into_iter()).await {

@@ -38,6 +38,9 @@ fn arbitration(p: &PlantBridgeParams) -> Arbitration {
         safe_together: p.safe_together,
         pressure_range: (p.model.pam.regulator_min, p.model.pam.regulator_max),
         motor_range: p.sim.motor_limit,
+        inertia: p.model.arm.inertia,
+        // The gravity term is -mgl sin(theta) (restoring); the model's convention flips it.
+        mgl: -p.model.gravity_sign() * p.model.mgl(),
     }
 }
 
@@ -141,11 +144,16 @@ pub async fn run_with<D: PlantDriver>(
     let log = rn.logger.clone();
     let mut watch = rn.param_watch();
     log.info(&driver.describe());
-    // The block every node must share, for the controllers and the planner to check.
-    let block = SuiteBlock::new(&params.model, Some(params.sim.motor_limit));
-    let _ = suite_pub.publish(StringMsg {
-        data: serde_json::to_string(&block).unwrap_or_default(),
-    });
+    // The block every node must share, for the controllers and the planner to check, with
+    // the safety limits the planner keeps its tasks inside (announced again when they
+    // change).
+    let announce = |p: &PlantBridgeParams| {
+        let block = SuiteBlock::new(&p.model, Some(p.sim.motor_limit)).with_safety(p.safety);
+        let _ = suite_pub.publish(StringMsg {
+            data: serde_json::to_string(&block).unwrap_or_default(),
+        });
+    };
+    announce(&params);
     if params.robot_description {
         let limits = pe_hybrid::urdf::JointLimits {
             joint: params.joint_name.clone(),
@@ -283,6 +291,9 @@ pub async fn run_with<D: PlantDriver>(
                 if let Some(p) = watch.changed() {
                     guard.set_config(p.safety, arbitration(&p));
                     log.info("parameters changed: the new limits apply from this step");
+                    if p.safety != params.safety {
+                        announce(&p);
+                    }
                     params = p;
                 }
                 guard.sensor(now(), &s.snapshot);
@@ -399,7 +410,22 @@ pub async fn run_with<D: PlantDriver>(
     if let Some(c) = driver.link_counters() {
         stats["link"] = report::link_json(&c);
     }
-    log.info(&format!("loop timing: {stats}"));
+    // The log's line says how many periods were slow and the worst; the full list of them
+    // (up to 4096) goes to `stats_file` only.
+    let mut line = stats.clone();
+    if let Some(slow) = line
+        .as_object_mut()
+        .and_then(|o| o.remove("slow_periods_unix_us"))
+        .and_then(|v| v.as_array().cloned())
+    {
+        let at = |i: Option<&serde_json::Value>| i.and_then(|v| v[0].as_f64());
+        line["slow_periods"] = serde_json::json!({
+            "kept": slow.len(),
+            "first_unix_s": at(slow.first()),
+            "last_unix_s": at(slow.last()),
+        });
+    }
+    log.info(&format!("loop timing: {line}"));
     if !params.stats_file.is_empty() {
         if let Err(e) = std::fs::write(&params.stats_file, stats.to_string()) {
             log.warn(&format!("cannot write {}: {e}", params.stats_file));

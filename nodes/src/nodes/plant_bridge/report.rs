@@ -64,6 +64,7 @@ impl Reporter {
             self.log.info(&s.to_string());
         }
         let mut values = vec![
+            ("mode", s.mode.name().to_string()),
             ("time", format!("{:.3}", sample.measurement.time)),
             ("theta", format!("{:.4}", sample.measurement.theta)),
             ("theta_dot", format!("{:.4}", sample.measurement.theta_dot)),
@@ -84,6 +85,7 @@ impl Reporter {
                 ("link_out_of_order", c.out_of_order.to_string()),
                 ("link_reboots", c.reboots.to_string()),
                 ("link_foreign", c.foreign.to_string()),
+                ("link_commands_rejected", c.commands_rejected.to_string()),
             ]);
         }
         self.diag
@@ -143,5 +145,6 @@ pub fn link_json(c: &LinkCounters) -> serde_json::Value {
         "reboots": c.reboots,
         "foreign": c.foreign,
         "commands_sent": c.commands_sent,
+        "commands_rejected": c.commands_rejected,
     })
 }
