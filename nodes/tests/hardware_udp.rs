@@ -63,6 +63,8 @@ struct Rig {
     setup: Setup,
     dir: tempfile::TempDir,
     emulator: Option<Child>,
+    /// When the emulator was started: its log's `t` counts from about then.
+    emulator_started: Option<std::time::Instant>,
     nodes: Vec<(String, Child)>,
     logs: usize,
     /// Released after `drop` has stopped every process (fields drop after it).
@@ -78,6 +80,7 @@ impl Rig {
             setup,
             dir,
             emulator: None,
+            emulator_started: None,
             nodes: vec![],
             logs: 0,
             _turn: turn,
@@ -141,6 +144,7 @@ impl Rig {
             .spawn()
             .unwrap();
         self.emulator = Some(child);
+        self.emulator_started = Some(std::time::Instant::now());
     }
 
     /// Stops the emulator cleanly (its log is flushed) and returns the log's rows.
@@ -745,7 +749,7 @@ fn udp_path_limits_set_at_run_time_clamp_what_is_applied() {
     // no fault past it, to see the rule beyond its end act on every command).
     let r = set_parameters(59, "/pe_arm/plant_bridge", &[("safety.angle_max", 3.4)]);
     assert!(r[0].0, "{r:?}");
-    let swing = std::thread::scope(|scope| {
+    let (swing, changed_at) = std::thread::scope(|scope| {
         let run = scope.spawn(|| rig.request(&["swing", "--freq", "4", "--duration", "4"]));
         // Into the task: the lead-in takes 2.3 s after the solve.
         std::thread::sleep(Duration::from_secs(4));
@@ -758,7 +762,9 @@ fn udp_path_limits_set_at_run_time_clamp_what_is_applied() {
             ],
         );
         assert!(r.iter().all(|(ok, _)| *ok), "{r:?}");
-        run.join().unwrap()
+        // On the emulator's clock, with a period of margin for the bridge to take it.
+        let at = rig.emulator_started.unwrap().elapsed().as_secs_f64() + 0.01;
+        (run.join().unwrap(), at)
     });
     assert!(swing["plan_id"].as_u64().unwrap_or(0) != 0, "{swing}");
     rig.stop_nodes();
@@ -782,7 +788,7 @@ fn udp_path_limits_set_at_run_time_clamp_what_is_applied() {
         .collect();
     let above: Vec<&Value> = rows
         .iter()
-        .filter(|r| r["enable"] != 0)
+        .filter(|r| r["enable"] != 0 && f(r, "t") > changed_at)
         .filter(|r| {
             r["answers"]
                 .as_u64()
@@ -842,10 +848,18 @@ fn udp_path_nothing_is_applied_before_activate() {
     let mut rig = Rig::start(setup);
     let s = rig.wait_state("unconfigured", Duration::from_secs(20));
     assert_eq!(s["state"]["label"], "unconfigured", "{s}");
-    // A plan executes while the bridge is not active: the controllers command, the board
-    // gets nothing but enables off.
+    // While the bridge does not apply commands, a goal is refused, naming the bridge; the
+    // controllers still command (safely), and the board gets nothing but enables off.
     let swing = rig.request(&["swing", "--freq", "2", "--duration", "2"]);
-    assert_eq!(swing["success"], true, "{swing}");
+    assert_eq!(swing["success"], false, "{swing}");
+    assert!(
+        swing["message"]
+            .as_str()
+            .unwrap_or("")
+            .contains("the plant bridge does not apply commands"),
+        "{swing}"
+    );
+    std::thread::sleep(Duration::from_secs(2));
     let before = read_log(&rig.emulator_log());
     for t in ["configure", "activate"] {
         let r = rig.lifecycle(&["set", t]);

@@ -15,6 +15,10 @@
 #                       started from the install (rclpy_peer.py)
 #   reject_bad_goals ... stop_swing_up  rclpy's ActionClient on ~/execute_task and ~/stop:
 #                       rejections, feedback, cancel, stop (rclpy_action_peer.py)
+#   refused_by_field ... within_range  a careless client: absurd and unreachable goals
+#                       refused by field, a swing-up held short of the upright, a goal cut off
+#                       by the bridge's deactivation, a goal waiting for a freely swinging arm
+#                       to come to rest (rclpy_careless_client.py)
 #   bag_*               the recorder's bag of all that, read with rosbags: /robot_description,
 #                       /tf, and the arm brought to rest by each controlled end (bag_check.py)
 #
@@ -162,6 +166,12 @@ rc=$?
 count "$out"
 if ! grep -q '^ok\|^FAIL' <<<"$out" || { [ $rc -ne 0 ] && ! grep -q '^FAIL' <<<"$out"; }; then
   report rclpy_action_peer "the action peer ended with status $rc without its checks" "$(tail -5 <<<"$out")"
+fi
+out=$(timeout 400 python3 "$HERE/rclpy_careless_client.py" --timeout 20 2>&1)
+rc=$?
+count "$out"
+if ! grep -q '^ok\|^FAIL' <<<"$out" || { [ $rc -ne 0 ] && ! grep -q '^FAIL' <<<"$out"; }; then
+  report rclpy_careless_client "the careless client ended with status $rc without its checks" "$(tail -5 <<<"$out")"
 fi
 kill -0 $SUITE 2>/dev/null || report suite_alive "pe_launch ended during the checks" "$(tail -5 "$WORK/suite.log")"
 stop_suite; trap - EXIT

@@ -35,8 +35,9 @@ use std::time::{Duration, Instant};
 
 type Server = AsyncActionServer<ExecuteTaskGoal, ExecuteTaskResult, ExecuteTaskFeedback>;
 
-/// A goal accepted while the arm moved with no plan in force: it waits for the arm to come
-/// to rest before it is planned (from a state that is not stale), at most [`REST_WAIT`].
+/// A goal accepted while the arm moved with no plan in force: the planner brings the arm to
+/// rest, and the goal is planned once it is there (from a state that is not stale), at most
+/// [`REST_WAIT`] later.
 struct Waiting {
     handle: ExecutingGoalHandle<ExecuteTaskGoal>,
     request: Request,
@@ -722,6 +723,43 @@ impl Planner {
         }
     }
 
+    /// Brings an arm that moves with nothing planned to rest: a controlled end (a brake to a
+    /// stop within the gentle limit, then lowered to the hanging arm) from where it is.
+    async fn bring_to_rest<S, X, E>(&mut self, params: &PlannerParams, js: &mut S)
+    where
+        S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
+    {
+        let Some(arm) = self.arm else { return };
+        let t_s = self.takeover_time(params);
+        match solve_stop(&[], t_s, &arm, params).await {
+            Ok(Some((mut msg, solve_ms))) => {
+                let id = self.new_id();
+                msg.plan_id = id;
+                match planned_trajectory(&msg) {
+                    Ok(Some(plan)) => {
+                        if let Err(e) = self.out.publish(msg).await {
+                            self.log
+                                .warn(&format!("could not bring the arm to rest: {e}"));
+                            return;
+                        }
+                        self.catch_up(js);
+                        self.log.info(&format!(
+                            "plan {id} brings the moving arm to rest from t = {t_s:.3} s ({solve_ms:.1} ms)"
+                        ));
+                        self.remember(plan, None);
+                    }
+                    other => self
+                        .log
+                        .warn(&format!("no plan to bring the arm to rest: {other:?}")),
+                }
+            }
+            Ok(None) => {}
+            Err(e) => self
+                .log
+                .warn(&format!("could not bring the arm to rest: {e}")),
+        }
+    }
+
     /// Plans and starts `executing`; a goal it preempts ends once its plan is out, from its
     /// start (if the new one fails, the old one goes on).
     async fn begin_goal<S, X, E>(
@@ -1097,10 +1135,11 @@ pub async fn run() -> Result<(), NodeError> {
                 // A goal waiting for rest is replaced by this one.
                 p.end_waiting(GoalEndStatus::Aborted, end_reason::PREEMPTED, &format!("preempted by goal {gid:?} before the arm came to rest"));
                 if p.moving_freely() {
-                    // Not from a moving arm's stale state: wait for rest, then plan.
+                    // Not from a moving arm's stale state: bring it to rest, then plan.
                     p.log.info(&format!("goal {gid:?} waits for the arm to come to rest (at most {REST_WAIT} s)"));
                     let since = p.arm.map_or(0.0, |a| a.stamp);
                     p.waiting = Some(Waiting { handle: executing, request, mpc: goal.mpc, since });
+                    p.bring_to_rest(&params, &mut js).await;
                     continue;
                 }
                 p.begin_goal(executing, request, goal.mpc, &params, &mut js).await;

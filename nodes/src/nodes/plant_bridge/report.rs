@@ -8,12 +8,19 @@ use crate::ros::runtime::Logger;
 use pe_hybrid::hardware::frontend::LinkCounters;
 use pe_hybrid::safety::guard::Counters;
 use pe_hybrid::safety::status::Level;
-use pe_hybrid::safety::{GuardStatus, Refusal};
+use pe_hybrid::safety::{GuardStatus, Mode, Refusal};
 use std::time::{Duration, Instant};
+
+/// After activation, commands that come from one controller before the other are the
+/// controllers starting, not a fault: logged at INFO for this long [s of plant time] (the
+/// diagnostics say WARN as always).
+const START_GRACE: f64 = 2.0;
 
 pub struct Reporter {
     diag: Diagnostics,
     log: Logger,
+    /// Plant time the guard began awaiting its first commands (activation), until it runs.
+    awaiting_since: Option<f64>,
     last: Option<GuardStatus>,
     last_sent: Instant,
     refusals: u64,
@@ -35,6 +42,7 @@ impl Reporter {
         Self {
             diag,
             log,
+            awaiting_since: None,
             last: None,
             last_sent: Instant::now(),
             refusals: 0,
@@ -54,11 +62,34 @@ impl Reporter {
         lockstep_timeouts: u64,
     ) {
         self.time = sample.measurement.time;
+        match s.mode {
+            Mode::Awaiting => {
+                self.awaiting_since.get_or_insert(self.time);
+            }
+            Mode::Stale { .. } => {
+                // Still stale when the grace is over: a controller that did not start.
+                if self
+                    .awaiting_since
+                    .is_some_and(|t| self.time - t >= START_GRACE)
+                {
+                    self.awaiting_since = None;
+                    self.log.warn(&s.to_string());
+                }
+            }
+            _ => self.awaiting_since = None,
+        }
         let changed = self.last != Some(*s);
         if !changed && self.last_sent.elapsed() < Duration::from_secs(1) {
             return;
         }
-        if changed && s.level() >= Level::Warn {
+        let starting = matches!(s.mode, Mode::Stale { .. })
+            && self
+                .awaiting_since
+                .is_some_and(|t| self.time - t < START_GRACE);
+        if changed && starting {
+            self.log
+                .info(&format!("{s} (the controllers are starting)"));
+        } else if changed && s.level() >= Level::Warn {
             self.log.warn(&s.to_string());
         } else if changed && self.last.is_some_and(|l| l.level() >= Level::Warn) {
             self.log.info(&s.to_string());
