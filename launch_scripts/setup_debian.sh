@@ -2,11 +2,14 @@
 # Installs what pe_hybrid needs on Debian (only what is missing), builds the patched DDS stack
 # (launch_scripts/patch_crates.sh: the published rustdds and ros2-client with
 # third_party/patches applied), and with `--python` the Python venv (.venv) with the
-# independent DDS and rosbag peers the interop tests use.
+# independent DDS and rosbag peers the interop tests use (and stress-ng, their load).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 need=()
-for pkg in patch pkg-config libfontconfig1-dev fonts-dejavu-core iproute2 util-linux python3-venv; do
+pkgs=(patch pkg-config libfontconfig1-dev fonts-dejavu-core iproute2 util-linux python3-venv)
+# The tests' load generator (tests/soak_record.sh).
+[ "${1:-}" != "--python" ] || pkgs+=(stress-ng)
+for pkg in "${pkgs[@]}"; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need+=("$pkg")
 done
 if ((${#need[@]})); then

@@ -130,17 +130,16 @@ impl Envelope {
                         spec.duration
                     ));
                 }
-                // The targets the task's own motor holds at rest, from the upper half.
-                let reach = (HOLD_SHARE * spec.motor_limit / model.mgl())
-                    .min(1.0)
-                    .asin();
+                // The targets the task's own motor holds at rest, from the upper half (and the
+                // hold after it, within the gentle limit, can hold).
+                let motor = spec.motor_limit.min(self.hold_motor_limit);
+                let reach = (HOLD_SHARE * motor / model.mgl()).min(1.0).asin();
                 let (t_lo, t_hi) = ((PI - reach).max(FRAC_PI_2).max(lo), (PI + reach).min(hi));
                 if !(t_lo..=t_hi).contains(&target_angle) {
                     return Err(format!(
                         "`target_angle` = {target_angle} rad is not one a swing-up can reach and \
                          hold: it must be in [{t_lo:.3}, {t_hi:.3}] rad (at rest there within \
-                         {HOLD_SHARE} x the task's motor limit of {} N m, inside {})",
-                        spec.motor_limit,
+                         {HOLD_SHARE} x the motor limit of {motor} N m, inside {})",
                         self.where_allowed()
                     ));
                 }

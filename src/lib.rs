@@ -14,6 +14,8 @@
 pub mod admission;
 pub mod control;
 pub mod cost;
+#[doc(hidden)]
+pub mod fuzz_targets;
 pub mod hardware;
 pub mod identify;
 pub mod ilqg;

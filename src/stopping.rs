@@ -15,7 +15,7 @@
 
 use crate::control::PlannedTrajectory;
 use crate::cost::Weights;
-use crate::model::{HybridDynamics, State};
+use crate::model::{Control, HybridDynamics, State};
 use crate::phases::{
     lower_and_settle, smooth_step, whole_periods, PhaseSettings, PhaseSpan, PhasedReference,
     SwingPhases,
@@ -184,8 +184,10 @@ pub fn stop_reference(
 /// step, under the feed-forward and gains of the plan in force, `u_k + L_k (x - x_k)`, the
 /// motor within the step's limit. (A plan's own state would be off by the arm's deviation
 /// from it, and a new plan starting there would have its gains slam the arm onto it.)
-/// `measured` when no plan has a step at `measured_at`; the roll-out stops where no plan has
-/// one.
+/// With no plan at all the arm moves freely (the controllers command the PAM vented and the
+/// motor off): the model rolled forward under zero commands, so that a plan to catch a
+/// swinging arm starts where it will be. With plans, the roll-out stops where none has a
+/// step (`measured` when none has one at `measured_at`).
 pub fn predicted_state(
     plans: &[&PlannedTrajectory],
     t_s: f64,
@@ -200,11 +202,16 @@ pub fn predicted_state(
             .find(|p| p.start <= t + 1e-9)
             .and_then(|p| p.step_at(t))
     };
-    let Some(dt) = plans.first().map(|p| p.dt) else {
-        return measured;
-    };
     let mut x = measured;
     let mut t = measured_at;
+    let Some(dt) = plans.first().map(|p| p.dt) else {
+        let dt = dynamics.dt();
+        while t + 0.5 * dt < t_s {
+            x = dynamics.step(&x, &Control::zeros());
+            t += dt;
+        }
+        return x;
+    };
     while t + 0.5 * dt < t_s {
         let Some(s) = in_force(t) else { break };
         let mut u = s.control + s.gain * (x - s.state);
@@ -306,6 +313,38 @@ mod tests {
         // Continuous: no step in the reference larger than its rate allows.
         for p in r.reference.windows(2) {
             assert!((p[1].0 - p[0].0).abs() <= 0.3 * w * DT * 1.5 + 1e-9);
+        }
+    }
+
+    #[test]
+    fn with_no_plan_a_swinging_arm_is_predicted_where_it_swings_to() {
+        let params = crate::model::ModelParams::default();
+        let dynamics = HybridDynamics::new(&params);
+        let (i, mu, mgl) = (params.arm.inertia, params.arm.friction, params.mgl());
+        // The free pendulum, I th'' = -mu th' - mgl sin th, by fine RK4 steps.
+        let free = |mut th: f64, mut w: f64, t: f64| {
+            let f = |th: f64, w: f64| (w, (-mu * w - mgl * th.sin()) / i);
+            let h = 1e-5;
+            for _ in 0..(t / h).round() as usize {
+                let k1 = f(th, w);
+                let k2 = f(th + 0.5 * h * k1.0, w + 0.5 * h * k1.1);
+                let k3 = f(th + 0.5 * h * k2.0, w + 0.5 * h * k2.1);
+                let k4 = f(th + h * k3.0, w + h * k3.1);
+                th += h / 6.0 * (k1.0 + 2.0 * k2.0 + 2.0 * k3.0 + k4.0);
+                w += h / 6.0 * (k1.1 + 2.0 * k2.1 + 2.0 * k3.1 + k4.1);
+            }
+            (th, w)
+        };
+        for t in [0.1, 0.3] {
+            let x = predicted_state(&[], t, State::new(0.5, 2.5, 0.0), 0.0, &dynamics);
+            let (th, w) = free(0.5, 2.5, t);
+            // Not the stale measurement: where the arm has swung (within the model's
+            // first-order steps of dt).
+            assert!(
+                (x[0] - th).abs() < 0.01 && (x[1] - w).abs() < 0.05,
+                "{t}: {x:?} {th} {w}"
+            );
+            assert!((x[0] - 0.5).abs() > 0.1, "{t}: {x:?}");
         }
     }
 

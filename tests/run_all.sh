@@ -45,7 +45,7 @@ echo "== cargo clippy"
 cargo clippy --workspace --all-targets -q -- -D warnings
 # (clippy has type-checked every target, benches included; the tests build what they run)
 echo "== tests, DDS ones included (network namespace with loopback only)"
-if ! isolated cargo test --workspace -q -- --include-ignored --skip udp_path_ 2>&1 | tee "$log"; then status=1; fi
+if ! isolated cargo test --workspace -q -- --include-ignored --skip udp_path_ 2>&1 | tee -a "$log"; then status=1; fi
 # The hardware path over UDP: each test is five processes, some in loops that never sleep
 # (lockstep), so they run one at a time, in a namespace of their own.
 echo "== the hardware path over UDP against the board emulator (network namespace with loopback only)"
@@ -72,21 +72,29 @@ if [ -x tests/interop/run_interop.sh ]; then
   echo "== two hosts: the suite split over a veth pair at MTU 1500 (8 minutes)"
   if ! isolated tests/cross_host.sh 8 target/release .venv/bin/python 2>&1 | tee -a "$log"; then status=1; fi
   # The 10-minute figure is measured by hand (tests/soak_record.sh 10, see docs/recording.md); CI runs
-  # the same check for one minute.
-  echo "== nothing lost: 1 minute recorded at 250 Hz"
-  if isolated tests/soak_record.sh 1 target/release .venv/bin/python 2>&1 | tee "$log.soak"; then
+  # the same checks for three minutes.
+  echo "== nothing lost, flat memory: 3 minutes recorded at 250 Hz beside a CPU and memory hog"
+  if isolated tests/soak_record.sh 3 target/release .venv/bin/python 2>&1 | tee "$log.soak"; then
     echo "soak: 1 passed, 0 failed" >> "$log"
   else
     echo "soak: 0 passed, 1 failed" >> "$log"; status=1
   fi
   rm -f "$log.soak"
 fi
+# Coverage-guided fuzzing of every parser, 20 s a target: cargo-afl and the instrumented
+# build first (crates.io), then the fuzzers in the namespace.
+echo "== fuzzing the parsers (tests/fuzz.sh, 20 s a target)"
+if tests/fuzz.sh --prepare 2>&1 | tee -a "$log"; then
+  if ! isolated tests/fuzz.sh 20 2>&1 | tee -a "$log"; then status=1; fi
+else
+  status=1
+fi
 # What failed, named (each check's first line), then one closing line over every test binary.
 if grep -qE '^FAIL |--- FAILED$|^test .* FAILED$' "$log"; then
   echo "== what failed"
   grep -E '^FAIL |--- FAILED$|^test .* FAILED$' "$log" | cut -c1-400
 fi
-awk '/^test result:|^demo:|^cold set-up:|^interop:|^ros2:|^lifecycle interop:|^bag interop:|^cross-host:|^soak:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+awk '/^test result:|^demo:|^cold set-up:|^fuzz:|^interop:|^ros2:|^lifecycle interop:|^bag interop:|^cross-host:|^soak:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      END { printf "tests: %d passed, %d failed\n", p, f }' "$log"
 rm -f "$log"
 exit "$status"

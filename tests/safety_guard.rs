@@ -250,6 +250,9 @@ fn moving_toward_an_end_of_the_range_the_motor_brakes_in_time() {
         // 0.44 rad from the top end at 5 rad/s: 0.37 rad to stop (gravity pushes out there).
         (3.0, 5.0, 10.0, 10.0, true, false),
         (3.1, 5.0, 10.0, -30.0, false, true),
+        // A command that brakes harder already is kept.
+        (3.1, 5.0, -100.0, -100.0, false, true),
+        (-0.85, -4.0, 80.0, 80.0, true, true),
         // Moving away from the end it is near: nothing to brake.
         (3.3, -5.0, 10.0, 10.0, true, false),
         // Toward the lower end gravity helps, and the PAM's pull too (it is kept).
@@ -333,6 +336,42 @@ fn past_the_range_a_fault_latches_and_the_motor_damps_never_pushing_out() {
     let d = g.decide();
     assert_eq!(d.status.mode, Mode::Latched(Fault::JointRange));
     assert!((d.command.motor_torque - 10.0).abs() < 1e-9, "{d:?}");
+    // A fault that switches the actuators off replaces the one that damps: an e-stop, a
+    // board fault, lost samples.
+    for (i, fault) in [Fault::EStop, Fault::Board(0x4), Fault::SensorTimeout]
+        .into_iter()
+        .enumerate()
+    {
+        let mut h = active(safety, arb());
+        h.sensor(DT, &sample(1, lo - 0.2));
+        assert_eq!(h.fault(), Some(Fault::JointRange));
+        let t = 2.0 * DT;
+        match fault {
+            Fault::EStop => h.sensor(
+                t,
+                &SensorSnapshot {
+                    estop: true,
+                    ..sample(2, lo - 0.2)
+                },
+            ),
+            Fault::Board(bits) => h.sensor(
+                t,
+                &SensorSnapshot {
+                    board_faults: bits,
+                    ..sample(2, lo - 0.2)
+                },
+            ),
+            _ => {
+                h.check_timeout(1.0);
+            }
+        }
+        assert_eq!(h.fault(), Some(fault), "case {i}");
+        let d = h.decide();
+        assert!(
+            !d.driver && !d.valve && d.command == Command::SAFE,
+            "case {i}: {d:?}"
+        );
+    }
     // Cleared only once the joint is back inside, then activated again.
     assert!(g.clear_fault(DT).unwrap_err().contains("past its range"));
     g.sensor(2.0 * DT, &sample(2, lo + 0.1));
@@ -478,4 +517,98 @@ fn lockstep_answered_means_both_commands_answer_this_sample() {
     assert!(!g.answered(), "the motor answers the previous sample");
     g.offer_motor(0.0, DT).unwrap();
     assert!(g.answered());
+}
+
+/// Found by `safety_guard_properties`: each a sequence that once gave an unsafe output.
+#[test]
+fn a_non_finite_velocity_keeps_its_fault_latched() {
+    let mut g = active(no_rate(), arb());
+    let nan = SensorSnapshot {
+        theta_dot: f64::NAN,
+        ..sample(1, 0.0)
+    };
+    g.sensor(DT, &nan);
+    assert_eq!(g.fault(), Some(Fault::OverVelocity));
+    let e = g.clear_fault(DT).unwrap_err();
+    assert!(e.contains("NaN"), "{e}");
+    assert_eq!(g.fault(), Some(Fault::OverVelocity));
+}
+
+#[test]
+fn both_limit_switches_at_once_give_no_torque() {
+    let mut g = active(no_rate(), arb());
+    let both = SensorSnapshot {
+        limit_low: true,
+        limit_high: true,
+        ..sample(1, 0.0)
+    };
+    for torque in [-40.0, 40.0] {
+        g.offer_pressure(0.3, DT).unwrap();
+        g.offer_motor(torque, DT).unwrap();
+        g.sensor(DT, &both);
+        let d = g.decide();
+        assert_eq!((d.command.motor_torque, d.command.pressure), (0.0, 0.0));
+    }
+}
+
+#[test]
+fn a_torque_ramped_at_an_end_of_the_range_never_pushes_out() {
+    let safety = SafetyConfig {
+        motor_rate_limit: 2500.0, // 10 N m per period
+        ..no_rate()
+    };
+    let mut g = active(safety, arb());
+    // -50 N m applied (falling at once is not rate limited), then the low switch closes
+    // while the command swings to +30: the ramp starts from zero, not from -50.
+    g.offer_motor(-50.0, 0.0).unwrap();
+    g.offer_pressure(0.0, 0.0).unwrap();
+    g.decide();
+    let at_low = SensorSnapshot {
+        limit_low: true,
+        ..sample(1, 0.0)
+    };
+    g.sensor(DT, &at_low);
+    g.offer_motor(30.0, DT).unwrap();
+    g.offer_pressure(0.0, DT).unwrap();
+    let d = g.decide();
+    assert_eq!(d.command.motor_torque, 10.0);
+    // And a command still pushing down gives none.
+    g.offer_motor(-30.0, DT).unwrap();
+    assert_eq!(g.decide().command.motor_torque, 0.0);
+}
+
+#[test]
+fn damping_is_rate_limited_and_respects_the_limit_switches() {
+    let safety = SafetyConfig {
+        motor_rate_limit: 2500.0, // 10 N m per period
+        ..no_rate()
+    };
+    let mut g = active(safety, arb());
+    // Far below the range, falling: a range fault, damped by pushing up, 10 N m a period.
+    let below = SensorSnapshot {
+        theta_dot: -2.0,
+        ..sample(1, safety.angle_min - 0.5)
+    };
+    g.sensor(DT, &below);
+    assert_eq!(g.fault(), Some(Fault::JointRange));
+    let ramp: Vec<f64> = (0..3).map(|_| g.decide().command.motor_torque).collect();
+    assert_eq!(ramp, [10.0, 20.0, 30.0]);
+    // The high switch reads closed as well: contradictory, so no torque.
+    let contradictory = SensorSnapshot {
+        limit_high: true,
+        ..below
+    };
+    g.sensor(2.0 * DT, &contradictory);
+    assert_eq!(g.decide().command.motor_torque, 0.0);
+}
+
+#[test]
+fn activation_does_not_restart_the_sensor_timeout() {
+    // sensor_timeout 50 ms: a sample 40 ms old still allows activation, but the timeout
+    // runs from the sample, not from the activation.
+    let mut g = Guard::new(SafetyConfig::default(), arb());
+    g.sensor(1.0, &sample(0, 0.0));
+    g.activate(1.04).unwrap();
+    assert!(g.check_timeout(1.051));
+    assert_eq!(g.fault(), Some(Fault::SensorTimeout));
 }

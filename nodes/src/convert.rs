@@ -36,7 +36,15 @@ pub fn release_msg(plan_id: u64, start: f64, dt: f64, angle: f64) -> HybridTraje
         &[Control::zeros()],
         &[Matrix2x3::zeros()],
         &[(angle, 0.0)],
-        (PhaseSpan::task_only(1), f64::INFINITY),
+        // Not a task's step: the upright LQR does not take it for a swing-up to hold.
+        (
+            PhaseSpan {
+                tracking_start: 0,
+                tracking_end: 0,
+                hold_at_end: false,
+            },
+            f64::INFINITY,
+        ),
         plan_id,
         Some(start),
     )

@@ -6,6 +6,8 @@
 pub mod bag;
 pub mod convert;
 pub mod emulator;
+#[doc(hidden)]
+pub mod fuzz_targets;
 pub mod launch;
 pub mod nodes;
 pub mod plant_link;

@@ -36,7 +36,7 @@ pub const SUITE: &str = "suite";
 
 use crate::bag::codec::Kind;
 use crate::bag::OfferedQos;
-use crate::ros::qos::STREAM_DEPTH;
+use crate::ros::qos::{PLAN_DEPTH, STREAM_DEPTH};
 
 /// A topic the suite publishes, as a recorder sees it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -94,9 +94,9 @@ pub const SUITE_TOPICS: &[SuiteTopic] = &[
         qos: OfferedQos {
             reliable: true,
             transient_local: true,
-            depth: 1,
+            depth: PLAN_DEPTH as u32,
         },
-        recorder_depth: 1,
+        recorder_depth: PLAN_DEPTH,
     },
     SuiteTopic {
         name: "/diagnostics",

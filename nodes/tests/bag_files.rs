@@ -1,11 +1,12 @@
 //! Bags written and read back without DDS: every storage option, splitting, the MCAP details
-//! rosbag2 relies on, and clear errors for truncated, corrupt and unwritable bags.
+//! rosbag2 relies on, what a writer that was never closed leaves and its repair, and clear
+//! errors for corrupt and unwritable bags.
 
 use pe_hybrid_msgs::*;
 use pe_hybrid_nodes::bag::codec::{self, Kind};
 use pe_hybrid_nodes::bag::metadata::MetadataFile;
 use pe_hybrid_nodes::bag::{
-    typehash, BagMessage, BagOptions, BagReader, BagWriter, OfferedQos, Storage, TopicInfo,
+    reindex, typehash, BagMessage, BagOptions, BagReader, BagWriter, OfferedQos, Storage, TopicInfo,
 };
 use std::path::Path;
 
@@ -295,15 +296,6 @@ fn truncated_and_corrupt_bags_are_named_errors() {
     let dir = tmp.path().join("t");
     write(&dir, BagOptions::default());
     let file = dir.join("t_0.mcap");
-    let bytes = std::fs::read(&file).unwrap();
-    std::fs::write(&file, &bytes[..bytes.len() / 2]).unwrap();
-    let e = BagReader::open(&dir)
-        .unwrap()
-        .read_all()
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("t_0.mcap") && e.contains("truncated"), "{e}");
-
     std::fs::write(&file, b"this is not an mcap file at all").unwrap();
     let e = BagReader::open(&dir)
         .unwrap()
@@ -343,6 +335,105 @@ fn truncated_and_corrupt_bags_are_named_errors() {
     std::fs::write(sql.join("metadata.yaml"), "rosbag2_bagfile_information: [").unwrap();
     let e = BagReader::open(&sql).err().unwrap().to_string();
     assert!(e.contains("metadata.yaml"), "{e}");
+}
+
+/// A writer killed mid-recording (never closed: `forget` runs no destructor, as `kill -9`
+/// runs none) leaves an MCAP file without its summary and footer, its last chunk unwritten.
+/// It reads up to its last complete record (a compressed chunk: its last complete chunk), at
+/// any length it was cut to; `reindex` makes it whole, with a `metadata.yaml` that counts
+/// what it holds.
+#[test]
+fn an_mcap_file_never_closed_reads_up_to_its_last_chunk_and_reindex_makes_it_whole() {
+    for zstd in [false, true] {
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path().join("k");
+        let (topics, msgs) = sample();
+        let options = BagOptions {
+            zstd,
+            ..BagOptions::default()
+        };
+        let mut w = BagWriter::create(&dir, options).unwrap();
+        for t in topics {
+            w.add_topic(t).unwrap();
+        }
+        // Chunks of 100 messages; the last 37 in a chunk never finished.
+        let mut flushed = vec![0];
+        for (i, m) in msgs[..msgs.len() - 37].iter().enumerate() {
+            w.write(m).unwrap();
+            if (i + 1) % 100 == 0 {
+                w.flush().unwrap();
+                flushed.push(i + 1);
+            }
+        }
+        for m in &msgs[msgs.len() - 37..] {
+            w.write(m).unwrap();
+        }
+        std::mem::forget(w);
+        let kept = *flushed.last().unwrap();
+
+        let mut r = BagReader::open(&dir).unwrap();
+        let read = r.read_all().unwrap();
+        assert_eq!(read.len(), kept, "zstd {zstd}");
+        assert_eq!(r.damage.len(), 1, "{:?}", r.damage);
+        assert!(
+            r.damage[0].contains("k_0.mcap") && r.damage[0].contains("reindex"),
+            "{:?}",
+            r.damage
+        );
+        for (a, b) in msgs.iter().zip(&read) {
+            assert_eq!((a.log_time, &a.data), (b.log_time, &b.data));
+        }
+
+        // Cut anywhere: the messages before the cut, in order, never an error; compressed,
+        // those of the chunks before it.
+        let file = dir.join("k_0.mcap");
+        let bytes = std::fs::read(&file).unwrap();
+        let cut_dir = tmp.path().join("cut");
+        std::fs::create_dir(&cut_dir).unwrap();
+        let cut = cut_dir.join("cut_0.mcap");
+        let mut before = 0;
+        for k in 1..40 {
+            let len = 8 + (bytes.len() - 8) * k / 40;
+            std::fs::write(&cut, &bytes[..len]).unwrap();
+            let mut r = BagReader::open(&cut).unwrap();
+            let got = r.read_all().unwrap();
+            assert_eq!(r.damage.len(), 1, "cut at {len}");
+            assert!(
+                got.len() >= before && got[..] == read[..got.len()],
+                "cut at {len}"
+            );
+            if zstd {
+                assert!(flushed.contains(&got.len()), "cut at {len}: {}", got.len());
+            }
+            before = got.len();
+        }
+
+        let done = reindex::reindex(&dir).unwrap();
+        assert_eq!(done.files.len(), 1);
+        assert!(done.files[0].repaired.is_some());
+        assert_eq!(
+            done.metadata.rosbag2_bagfile_information.message_count,
+            kept as u64
+        );
+        let mut r = BagReader::open(&dir).unwrap();
+        let again = r.read_all().unwrap();
+        assert!(r.damage.is_empty(), "{:?}", r.damage);
+        assert_eq!(again, read);
+        assert!(r.metadata.is_some());
+        // The topics keep their definitions, hashes and QoS.
+        for t in &r.topics {
+            assert_eq!(t.type_hash, typehash::rihs01(&t.type_name).unwrap());
+            assert!(
+                !t.definition.is_empty() && !t.offered_qos.is_empty(),
+                "{t:?}"
+            );
+        }
+        // A whole bag is left as it is.
+        let whole = std::fs::read(&file).unwrap();
+        let done = reindex::reindex(&dir).unwrap();
+        assert!(done.files[0].repaired.is_none());
+        assert_eq!(std::fs::read(&file).unwrap(), whole);
+    }
 }
 
 #[test]

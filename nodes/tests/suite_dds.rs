@@ -143,8 +143,18 @@ fn bad_requests_are_refused_by_field_and_the_planner_keeps_serving() {
     );
 }
 
+/// A child process killed when dropped (a failed assertion leaves nothing running).
+struct Reaped(Child);
+
+impl Drop for Reaped {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
 /// Collects pe_watch's JSON lines in the background.
-fn watch(domain: u16) -> (Child, mpsc::Receiver<Value>) {
+fn watch(domain: u16) -> (Reaped, mpsc::Receiver<Value>) {
     let mut child = command(env!("CARGO_BIN_EXE_pe_watch"), domain)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -159,7 +169,7 @@ fn watch(domain: u16) -> (Child, mpsc::Receiver<Value>) {
             }
         }
     });
-    (child, rx)
+    (Reaped(child), rx)
 }
 
 fn wait_for(
@@ -187,7 +197,7 @@ fn a_killed_controller_makes_the_arm_go_safe_and_the_loop_resumes_after_restart(
         false,
         &["plant_bridge", "pam_converter", "motor_stabilizer"],
     );
-    let (mut watcher, rx) = watch(33);
+    let (watcher, rx) = watch(33);
     let plant = |v: &Value, msg: &str| {
         v["name"] == "/pe_arm/plant_bridge"
             && v["message"].as_str().is_some_and(|m| m.contains(msg))
@@ -214,17 +224,14 @@ fn a_killed_controller_makes_the_arm_go_safe_and_the_loop_resumes_after_restart(
     suite.spawn("plant_bridge");
     // A fresh watcher: a subscriber that had matched the killed bridge's participant does
     // not always match its successor's /diagnostics writer (rustdds; docs/known-limits.md).
-    let _ = watcher.kill();
-    let _ = watcher.wait();
-    let (mut watcher, rx) = watch(33);
+    drop(watcher);
+    let (_watcher, rx) = watch(33);
     wait_for(
         &rx,
         Duration::from_secs(20),
         "plant running after restart",
         |v| plant(v, "running"),
     );
-    let _ = watcher.kill();
-    let _ = watcher.wait();
 }
 
 #[test]
@@ -466,7 +473,7 @@ fn parameters_set_at_run_time_obey_the_same_rules() {
 #[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
 fn a_node_with_another_model_than_the_plant_is_named_and_commands_only_safely() {
     let _suite = Suite::start(39, false, &["plant_bridge"]);
-    let (mut watcher, rx) = watch(39);
+    let (_watcher, rx) = watch(39);
     let spawn = |exe: &str, extra: &[&str]| {
         command(exe, 39)
             .arg("--ros-args")
@@ -478,20 +485,20 @@ fn a_node_with_another_model_than_the_plant_is_named_and_commands_only_safely() 
             .spawn()
             .unwrap()
     };
-    let mut pam = spawn(
+    let _pam = Reaped(spawn(
         env!("CARGO_BIN_EXE_pam_converter"),
         &["-p", "model.arm.mass:=5.0"],
-    );
+    ));
     let d = wait_for(&rx, Duration::from_secs(20), "model differs", |v| {
         v["message"].as_str().is_some_and(|m| {
             m.contains("differ from the plant bridge") && m.contains("model.arm.mass")
         })
     });
     assert_eq!(d["level"], 2, "{d}");
-    let mut planner = spawn(
+    let _planner = Reaped(spawn(
         env!("CARGO_BIN_EXE_planner"),
         &["-p", "model.valve.time_constant:=0.5"],
-    );
+    ));
     // Until the new planner has discovered the bridge it refuses for want of a joint state.
     let mut r = request(39, &["swing", "--freq", "2", "--no-settle"]);
     for _ in 0..20 {
@@ -505,10 +512,6 @@ fn a_node_with_another_model_than_the_plant_is_named_and_commands_only_safely() 
     assert_eq!(r["success"], false, "{r}");
     let m = r["message"].as_str().unwrap_or("");
     assert!(m.contains("model.valve.time_constant"), "{r}");
-    for c in [&mut pam, &mut planner, &mut watcher] {
-        let _ = c.kill();
-        let _ = c.wait();
-    }
 }
 
 /// Identification end to end: the suite on an arm that is not its model

@@ -6,7 +6,7 @@
 
 use super::plan_following::PlanStep;
 use crate::lqr::{wrap_angle, LqrError, UprightLqr, UprightWeights};
-use crate::model::{ModelParams, State};
+use crate::model::{ModelParams, State, TorqueLimits};
 use serde::{Deserialize, Serialize};
 
 /// Stabilizer settings.
@@ -60,8 +60,9 @@ pub struct MotorController {
     settings: MotorSettings,
     model: ModelParams,
     lqr: UprightLqr,
-    /// The LQR about the angle a plan holds at its end (computed when the hold begins).
-    hold: Option<UprightLqr>,
+    /// The LQR about the angle a plan holds at its end, by that angle (computed when the
+    /// hold begins; `None` where none could be had, not tried again).
+    hold: Option<(f64, Option<UprightLqr>)>,
     holding: bool,
 }
 
@@ -80,13 +81,19 @@ impl MotorController {
     /// less the PAM torque measured (`x[2]`), as feed-forward, and an LQR about that angle
     /// as feedback. `(feed-forward, feedback)`; `None` if no LQR can be had there.
     fn hold_law(&mut self, x: &State, held: f64) -> Option<(f64, f64)> {
-        if self.hold.is_none_or(|h| h.angle != held) {
-            self.hold = UprightLqr::about(&self.model, &self.settings.lqr, held).ok();
+        if self.hold.is_none_or(|(angle, _)| angle != held) {
+            let lqr = UprightLqr::about(&self.model, &self.settings.lqr, held).ok();
+            self.hold = Some((held, lqr));
         }
-        let lqr = self.hold?;
-        // At rest at `held`: 0 = tau_pam + tau_m + gravity_sign m g l sin(held).
+        let lqr = self.hold?.1?;
+        // At rest at `held`: 0 = tau_pam + tau_m + gravity_sign m g l sin(held). The PAM's
+        // torque as the wire can carry it there (a fallback from the plan's valve state may
+        // be more than that).
         let gravity = -self.model.gravity_sign() * self.model.mgl() * held.sin();
-        Some((gravity - x[2], lqr.torque(x[0], x[1])))
+        let pam = TorqueLimits::new(&self.model.limits)
+            .saturate(x[2], x[0])
+            .value;
+        Some((gravity - pam, lqr.torque(x[0], x[1])))
     }
 
     /// New settings (limit, LQR weights and capture angle), from the next period on; the

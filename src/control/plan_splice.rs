@@ -56,9 +56,23 @@ impl PlanFollower {
     pub fn advance(&mut self, t: f64) -> Switch {
         if let Some(i) = self.pending.iter().rposition(|p| t >= p.start) {
             let before = self.current.as_ref().map(|p| p.plan_id);
-            let next = self.pending.drain(..=i).next_back();
+            let id = self.pending[i].plan_id;
+            // The earliest of those due with the new one's id: the plan itself, when it and
+            // its first policy come due together.
+            let mut earliest = None;
+            let mut next = None;
+            for p in self.pending.drain(..=i) {
+                if p.plan_id == id && earliest.is_none() {
+                    earliest = Some(p);
+                } else {
+                    next = Some(p);
+                }
+            }
+            let (next, earliest) = match next.filter(|n| n.plan_id == id) {
+                Some(n) => (Some(n), earliest),
+                None => (earliest, None),
+            };
             let replaced = std::mem::replace(&mut self.current, next);
-            let id = self.current.as_ref().map_or(0, |p| p.plan_id);
             return if before == Some(id) {
                 // The first policy replaces the plan itself: that is the one to keep.
                 if self.base.is_none() {
@@ -66,17 +80,21 @@ impl PlanFollower {
                 }
                 Switch::Continued(id)
             } else {
-                self.base = None;
+                self.base = earliest;
                 Switch::To(id)
             };
         }
         if self.current.as_ref().is_some_and(|p| p.finished(t)) {
             let id = self.current.take().map_or(0, |p| p.plan_id);
-            if let Some(plan) = self
+            if let Some(mut plan) = self
                 .base
                 .take()
                 .filter(|b| b.plan_id == id && !b.finished(t))
             {
+                // The plan resumes where the policies left the arm, which it was not planned
+                // from: within the gentle limit from here on (its steps as a controlled end).
+                plan.span.tracking_start = 0;
+                plan.span.tracking_end = 0;
                 self.current = Some(plan);
                 return Switch::Continued(id);
             }
@@ -158,8 +176,20 @@ mod tests {
         let c = f.current().unwrap();
         assert_eq!((c.start, c.len()), (0.0, 1000));
         assert!(c.step_at(1.3).is_some());
+        // Within the gentle limit, as a controlled end.
+        let s = f.current().unwrap().step_at(1.3).unwrap();
+        assert_eq!(s.phase, crate::phases::Phase::End);
         // At the plan's own end it finishes.
         assert_eq!(f.advance(10.0), Switch::Finished(1));
+        // The plan and its first policy due at once: the plan is kept under the policy.
+        let mut f = PlanFollower::new();
+        f.offer(plan(9, 0.0, 10));
+        f.offer(plan(1, 0.5, 1000));
+        f.offer(plan(1, 0.51, 50));
+        assert_eq!(f.advance(0.6), Switch::To(1));
+        assert_eq!(f.current().unwrap().len(), 50);
+        assert_eq!(f.advance(1.01), Switch::Continued(1));
+        assert_eq!(f.current().unwrap().len(), 1000);
         // Another plan's policies do not fall back on an older plan.
         let mut f = PlanFollower::new();
         f.offer(plan(1, 0.0, 1000));

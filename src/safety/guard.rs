@@ -16,8 +16,9 @@
 //!    and the motor may only push the arm back inside;
 //! 6. rate limits against the last applied command (the safe value is never rate limited).
 //!
-//! Faults (e-stop, board fault bits, a reboot, over-velocity, no sensor data for
-//! `sensor_timeout`, a link error, the joint past its range by `range_fault_margin`) latch:
+//! Faults (e-stop, board fault bits, a reboot, over-velocity, a sample with a non-finite
+//! angle, no sensor data for `sensor_timeout`, a link error, the joint past its range by
+//! `range_fault_margin`) latch:
 //! they deactivate the guard, and only [`Guard::clear_fault`] removes them, and only once
 //! the cause is gone. A latched fault makes both actuators safe (PAM vented, driver off),
 //! except a range fault: the sensors and the driver still work, so the motor damps the
@@ -174,7 +175,6 @@ impl Guard {
         // Old offers are not applied: only commands answering samples from now on.
         self.pressure = None;
         self.motor = None;
-        self.last_alive = Some(now);
         Ok(())
     }
 
@@ -191,9 +191,12 @@ impl Guard {
         self.active = false;
     }
 
-    /// Latches `fault` (the first one is kept) and deactivates.
+    /// Latches `fault` and deactivates. The first fault is kept, except that one which
+    /// switches the actuators off replaces one that damps (an e-stop, a board fault or lost
+    /// samples while a range fault damps: nothing may drive the motor then).
     pub fn latch(&mut self, fault: Fault) {
-        if self.fault.is_none() {
+        let replaces = self.fault.is_none_or(|f| f.damps() && !fault.damps());
+        if replaces {
             self.fault = Some(fault);
             self.counters.faults_latched += 1;
         }
@@ -229,6 +232,12 @@ impl Guard {
                 s.board_faults
             ));
         }
+        if !s.theta_dot.is_finite() {
+            return Err(format!(
+                "the joint velocity still reads {}: no valid velocity",
+                s.theta_dot
+            ));
+        }
         if s.theta_dot.abs() > self.safety.velocity_limit {
             return Err(format!(
                 "the joint still moves at {:.3} rad/s, over velocity_limit {}",
@@ -259,16 +268,20 @@ impl Guard {
         let sc = &self.safety;
         let out_of_range = s.theta > sc.angle_max + sc.range_fault_margin
             || s.theta < sc.angle_min - sc.range_fault_margin;
+        // Driving the motor: applying commands, or damping a range fault.
+        let driving = self.active || self.fault.is_some_and(|f| f.damps());
         if s.estop {
             self.latch(Fault::EStop);
+        } else if !s.theta.is_finite() {
+            self.latch(Fault::InvalidSample);
         } else if !s.theta_dot.is_finite() || s.theta_dot.abs() > self.safety.velocity_limit {
             self.latch(Fault::OverVelocity);
+        } else if driving && s.rebooted {
+            self.latch(Fault::BoardRebooted);
+        } else if driving && s.board_faults != 0 {
+            self.latch(Fault::Board(s.board_faults));
         } else if self.active && out_of_range {
             self.latch(Fault::JointRange);
-        } else if self.active && s.rebooted {
-            self.latch(Fault::BoardRebooted);
-        } else if self.active && s.board_faults != 0 {
-            self.latch(Fault::Board(s.board_faults));
         }
     }
 
@@ -278,7 +291,8 @@ impl Guard {
         let late = self
             .last_alive
             .is_some_and(|at| now - at > self.safety.sensor_timeout);
-        if self.active && late {
+        let driving = self.active || self.fault.is_some_and(|f| f.damps());
+        if driving && late {
             self.latch(Fault::SensorTimeout);
             return true;
         }
@@ -390,18 +404,25 @@ impl Guard {
     /// The output while a fault that damps is latched: the PAM vented and the motor
     /// damping the motion, within `brake_torque`, never pushing the joint further out of its
     /// range.
-    fn damp(&self, status: GuardStatus) -> Decision {
+    fn damp(&self, mut status: GuardStatus) -> Decision {
         let s = self.sample.unwrap_or_default();
         let sc = &self.safety;
         let limit = sc
             .brake_torque
             .min(sc.motor_torque_limit)
             .min(self.arb.motor_range);
-        let mut torque = (-DAMPING * s.theta_dot).clamp(-limit, limit);
-        if s.theta > sc.angle_max {
-            torque = torque.min(0.0);
-        } else if s.theta < sc.angle_min {
-            torque = torque.max(0.0);
+        let (high, low) = (
+            s.theta > sc.angle_max || s.limit_high,
+            s.theta < sc.angle_min || s.limit_low,
+        );
+        let target = away_from_the_end((-DAMPING * s.theta_dot).clamp(-limit, limit), high, low);
+        let (torque, limited) = slew(
+            target,
+            self.applied.motor_torque,
+            sc.motor_rate_limit * self.arb.period,
+        );
+        if limited {
+            status.limited.set(Limited::MOTOR_RATE);
         }
         Decision {
             command: Command {
@@ -480,8 +501,15 @@ impl Guard {
         });
         if torque.is_some() && self.must_brake(s.theta, s.theta_dot) {
             lim.set(Limited::BRAKING);
+            // A command that already brakes harder is kept.
             let brake = sc.brake_torque.min(m_hi);
-            torque = Some(-brake * s.theta_dot.signum());
+            torque = torque.map(|t| {
+                if s.theta_dot > 0.0 {
+                    t.min(-brake)
+                } else {
+                    t.max(brake)
+                }
+            });
             // The PAM pulls toward larger angles: it helps stop a fall toward angle_min, and
             // vents toward angle_max.
             if s.theta_dot > 0.0 && pressure.is_some() {
@@ -501,16 +529,15 @@ impl Guard {
             if pressure.is_some() {
                 pressure = Some(0.0);
             }
-            torque = torque.map(|t| if high { t.min(0.0) } else { t.max(0.0) });
+            torque = torque.map(|t| away_from_the_end(t, high, low));
         }
+        let period = self.arb.period;
         let step = |target: f64, from: f64, rate: f64, bit: u16, lim: &mut Limited| {
-            let d = rate * self.arb.period;
-            if rate > 0.0 && target != 0.0 && (target - from).abs() > d {
+            let (v, limited) = slew(target, from, rate * period);
+            if limited {
                 lim.set(bit);
-                from + (target - from).clamp(-d, d)
-            } else {
-                target
             }
+            v
         };
         let pressure = pressure.map(|v| {
             step(
@@ -522,13 +549,16 @@ impl Guard {
             )
         });
         let torque = torque.map(|v| {
-            step(
+            let t = step(
                 v,
                 self.applied.motor_torque,
                 sc.motor_rate_limit,
                 Limited::MOTOR_RATE,
                 lim,
-            )
+            );
+            // A ramp down from a torque toward an end stops at zero (dropping to zero is
+            // never rate limited).
+            away_from_the_end(t, high, low)
         });
         Decision {
             command: Command {
@@ -539,5 +569,28 @@ impl Guard {
             driver: torque.is_some(),
             status: *status,
         }
+    }
+}
+
+/// `target` reached from `from` by at most `step` (0: no limit), and whether that limited it.
+/// A value falls toward zero at once (cutting an output is never slowed): it rises from
+/// `from`, or from zero where it changes sign.
+fn slew(target: f64, from: f64, step: f64) -> (f64, bool) {
+    let base = if target * from > 0.0 { from } else { 0.0 };
+    if step <= 0.0 || target.abs() <= base.abs() || (target - base).abs() <= step {
+        (target, false)
+    } else {
+        (base + (target - base).clamp(-step, step), true)
+    }
+}
+
+/// `torque`, never toward an end of the range the joint is at (`high`: above `angle_max` or
+/// on its switch; `low` likewise); at both at once (a switch or its wiring broken), none.
+fn away_from_the_end(torque: f64, high: bool, low: bool) -> f64 {
+    match (high, low) {
+        (true, true) => 0.0,
+        (true, false) => torque.min(0.0),
+        (false, true) => torque.max(0.0),
+        (false, false) => torque,
     }
 }

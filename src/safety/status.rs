@@ -20,6 +20,8 @@ pub enum Fault {
     Link,
     /// The joint went past its range by `range_fault_margin`.
     JointRange,
+    /// A sensor sample whose angle is not a number: nothing can be judged from it.
+    InvalidSample,
 }
 
 impl Fault {
@@ -40,6 +42,7 @@ impl fmt::Display for Fault {
             Fault::BoardRebooted => write!(f, "the board rebooted"),
             Fault::OverVelocity => write!(f, "joint velocity over velocity_limit"),
             Fault::Link => write!(f, "plant link error"),
+            Fault::InvalidSample => write!(f, "a sensor sample with a joint angle that is not finite"),
             Fault::JointRange => write!(
                 f,
                 "the joint went past its range (safety.angle_min .. angle_max) by range_fault_margin"

@@ -6,6 +6,7 @@
 //! - [`metadata`]: `metadata.yaml`, version 9;
 //! - [`mcap_file`], [`sqlite_file`]: one storage file of each kind;
 //! - [`writer`], [`reader`]: a whole bag (splitting, metadata, several files);
+//! - [`reindex`]: a bag whose recorder was killed made whole again;
 //! - [`codec`]: the suite's message types as CDR bytes.
 
 pub mod codec;
@@ -13,6 +14,7 @@ pub mod mcap_file;
 pub mod metadata;
 pub mod msgdefs;
 pub mod reader;
+pub mod reindex;
 pub mod sqlite_file;
 pub mod typehash;
 pub mod writer;
@@ -142,4 +144,17 @@ pub struct BagMessage {
     pub publish_time: u64,
     /// CDR, with its 4-byte encapsulation header.
     pub data: Vec<u8>,
+}
+
+/// What one storage file holds.
+#[derive(Debug, Default)]
+pub struct FileContents {
+    pub topics: Vec<TopicInfo>,
+    /// In log-time order.
+    pub messages: Vec<BagMessage>,
+    /// Whether its chunks are zstd-compressed.
+    pub zstd: bool,
+    /// What was wrong with the file and left out (a file its writer did not close ends
+    /// without its footer, maybe inside a chunk); `None` when it is whole.
+    pub damage: Option<String>,
 }

@@ -3,7 +3,9 @@
 //! by `ros2 bag` or by `rosbags`.
 
 use super::metadata::MetadataFile;
-use super::{mcap_file, sqlite_file, BagError, BagMessage, OfferedQos, Storage, TopicInfo};
+use super::{
+    mcap_file, sqlite_file, BagError, BagMessage, FileContents, OfferedQos, Storage, TopicInfo,
+};
 use std::path::{Path, PathBuf};
 
 pub struct BagReader {
@@ -14,6 +16,9 @@ pub struct BagReader {
     pub files: Vec<PathBuf>,
     /// Every topic of the bag, in the order first seen.
     pub topics: Vec<TopicInfo>,
+    /// What [`Self::for_each`] found wrong and left out, one line a file (a file its
+    /// recorder did not close): the messages before it are read.
+    pub damage: Vec<String>,
 }
 
 fn storage_of(path: &Path) -> Option<Storage> {
@@ -42,6 +47,7 @@ impl BagReader {
                 storage,
                 files: vec![path.into()],
                 topics: vec![],
+                damage: vec![],
             });
         }
         let meta_path = path.join("metadata.yaml");
@@ -106,6 +112,7 @@ impl BagReader {
             storage,
             files,
             topics,
+            damage: vec![],
         })
     }
 
@@ -142,13 +149,16 @@ impl BagReader {
         mut f: impl FnMut(&[TopicInfo], BagMessage),
     ) -> Result<u64, BagError> {
         let mut n = 0;
+        self.damage.clear();
         for file in self.files.clone() {
-            let (topics, messages) = match self.storage {
-                Storage::Mcap => mcap_file::read(&file)?,
-                Storage::Sqlite3 => sqlite_file::read(&file)?,
-            };
-            let map: Vec<usize> = topics.into_iter().map(|t| self.topic_index(t)).collect();
-            for mut m in messages {
+            let contents = self.read_file(&file)?;
+            self.damage.extend(contents.damage);
+            let map: Vec<usize> = contents
+                .topics
+                .into_iter()
+                .map(|t| self.topic_index(t))
+                .collect();
+            for mut m in contents.messages {
                 m.topic = map[m.topic];
                 n += 1;
                 f(&self.topics, m);
@@ -166,6 +176,14 @@ impl BagReader {
             }
         }
         Ok(n)
+    }
+
+    /// One storage file of the bag, read whole.
+    pub fn read_file(&self, file: &Path) -> Result<FileContents, BagError> {
+        match self.storage {
+            Storage::Mcap => mcap_file::read(file),
+            Storage::Sqlite3 => sqlite_file::read(file),
+        }
     }
 
     /// Every message, in log-time order.

@@ -1,8 +1,11 @@
 //! One sqlite3 file as rosbag2's `sqlite3` storage plugin writes it (schema version 4: the
 //! `topics` table with type hashes, `message_definitions`, `messages`, and the bag metadata in
-//! `metadata`). Messages go in batched transactions; the last batch commits on `finish`.
+//! `metadata`). Messages go in batched transactions (and one at least every
+//! [`SqliteFile::flush`]) into a write-ahead log, as rosbag2's `resilient` storage preset
+//! has it: a writer killed mid-transaction loses that transaction only, and the file stays
+//! whole. On `finish` the log is folded back in, leaving one `.db3` file.
 
-use super::{BagError, BagMessage, OfferedQos, TopicInfo};
+use super::{BagError, BagMessage, FileContents, OfferedQos, TopicInfo};
 use rusqlite::{params, Connection, OpenFlags};
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -41,7 +44,9 @@ impl SqliteFile {
         let err = |e: rusqlite::Error| BagError::io(path, e);
         let conn = Connection::open(path)
             .map_err(|e| BagError::io(path, format!("cannot create: {e}")))?;
-        conn.execute_batch("PRAGMA journal_mode=MEMORY; PRAGMA synchronous=NORMAL;")
+        // Write-ahead log, synced at every commit (once a second, `flush`): a power cut loses
+        // at most the transaction in progress, and leaves the database whole.
+        conn.execute_batch("PRAGMA journal_mode=WAL; PRAGMA synchronous=FULL;")
             .map_err(err)?;
         conn.execute_batch(SCHEMA).map_err(err)?;
         conn.execute(
@@ -100,6 +105,18 @@ impl SqliteFile {
         self.bytes
     }
 
+    /// Commits the messages written since the last commit, syncing the log: a process
+    /// killed, or a machine that loses power, after this loses none of them.
+    pub fn flush(&mut self) -> Result<(), BagError> {
+        if self.pending > 0 {
+            self.conn
+                .execute_batch("COMMIT; BEGIN")
+                .map_err(|e| BagError::io(&self.path, e))?;
+            self.pending = 0;
+        }
+        Ok(())
+    }
+
     /// Stores the bag metadata and commits.
     pub fn finish(self, metadata_yaml: &str) -> Result<(), BagError> {
         let err = |e: rusqlite::Error| BagError::io(&self.path, e);
@@ -110,6 +127,10 @@ impl SqliteFile {
             )
             .map_err(err)?;
         self.conn.execute_batch("COMMIT").map_err(err)?;
+        // One file again: the log folded back, as other readers expect a closed bag.
+        self.conn
+            .execute_batch("PRAGMA journal_mode=DELETE")
+            .map_err(err)?;
         self.conn
             .close()
             .map_err(|(_, e)| BagError::io(&self.path, e))
@@ -117,14 +138,32 @@ impl SqliteFile {
 }
 
 /// The topics and messages of one `.db3` file, messages in timestamp order.
-pub fn read(path: &Path) -> Result<(Vec<TopicInfo>, Vec<BagMessage>), BagError> {
+/// The write-ahead log beside `path`, which only a file its writer did not close has.
+fn wal_of(path: &Path) -> PathBuf {
+    let mut wal = path.as_os_str().to_owned();
+    wal.push("-wal");
+    PathBuf::from(wal)
+}
+
+/// The topics and messages of one `.db3` file. One its writer did not close (a write-ahead
+/// log beside it) gives the messages of the transactions it committed, with
+/// [`FileContents::damage`] saying so.
+pub fn read(path: &Path) -> Result<FileContents, BagError> {
     if !path.is_file() {
         return Err(BagError::io(path, "no such file"));
     }
     let bad = |e: rusqlite::Error| {
         BagError::corrupt(path, format!("{e} (truncated or damaged sqlite3 file?)"))
     };
-    let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_ONLY).map_err(bad)?;
+    // Reading a log a killed writer left needs write access (sqlite rebuilds its index);
+    // the messages are not changed.
+    let unclosed = wal_of(path).is_file();
+    let flags = if unclosed {
+        OpenFlags::SQLITE_OPEN_READ_WRITE
+    } else {
+        OpenFlags::SQLITE_OPEN_READ_ONLY
+    };
+    let conn = Connection::open_with_flags(path, flags).map_err(bad)?;
     let check: String = conn
         .query_row("PRAGMA quick_check", [], |r| r.get(0))
         .map_err(bad)?;
@@ -221,5 +260,27 @@ pub fn read(path: &Path) -> Result<(Vec<TopicInfo>, Vec<BagMessage>), BagError> 
             data,
         });
     }
-    Ok((topics, messages))
+    let damage = unclosed.then(|| {
+        format!(
+            "{}: its writer did not close it (a write-ahead log is beside it): the {} messages \
+             of its committed transactions are read (`pe_bag reindex` folds the log in)",
+            path.display(),
+            messages.len()
+        )
+    });
+    Ok(FileContents {
+        topics,
+        messages,
+        zstd: false,
+        damage,
+    })
+}
+
+/// Folds a killed writer's write-ahead log into `path`, leaving one whole file.
+pub fn fold_log(path: &Path) -> Result<(), BagError> {
+    let conn = Connection::open_with_flags(path, OpenFlags::SQLITE_OPEN_READ_WRITE)
+        .map_err(|e| BagError::io(path, e))?;
+    conn.execute_batch("PRAGMA wal_checkpoint(TRUNCATE); PRAGMA journal_mode=DELETE")
+        .map_err(|e| BagError::io(path, e))?;
+    conn.close().map_err(|(_, e)| BagError::io(path, e))
 }

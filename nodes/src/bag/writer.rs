@@ -58,11 +58,15 @@ impl Open {
     }
 }
 
-struct FileStats {
-    path: String,
-    first: u64,
-    last: u64,
-    count: u64,
+/// One storage file of a bag as its metadata describes it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FileStats {
+    /// Relative to the bag directory.
+    pub path: String,
+    /// Log times of its first and last message [ns since the epoch].
+    pub first: u64,
+    pub last: u64,
+    pub count: u64,
 }
 
 /// Writes a bag; call [`BagWriter::close`] (dropping it closes too, reporting errors to
@@ -215,68 +219,29 @@ impl BagWriter {
         }
     }
 
-    /// The metadata of what is written so far.
-    pub fn metadata(&self) -> MetadataFile {
-        let written: Vec<&FileStats> = self.files.iter().filter(|f| f.count > 0).collect();
-        let first = written.iter().map(|f| f.first).min().unwrap_or(0);
-        let last = written.iter().map(|f| f.last).max().unwrap_or(0);
-        let files: Vec<FileMetadata> = self
-            .files
-            .iter()
-            .map(|f| FileMetadata {
-                path: f.path.clone(),
-                starting_time: SinceEpoch {
-                    nanoseconds_since_epoch: f.first,
-                },
-                duration: Nanoseconds {
-                    nanoseconds: f.last - f.first,
-                },
-                message_count: f.count,
-            })
-            .collect();
-        MetadataFile {
-            rosbag2_bagfile_information: BagMetadata {
-                version: VERSION,
-                storage_identifier: self.options.storage.identifier().into(),
-                duration: Nanoseconds {
-                    nanoseconds: last - first,
-                },
-                starting_time: SinceEpoch {
-                    nanoseconds_since_epoch: first,
-                },
-                message_count: self.counts.iter().sum(),
-                topics_with_message_count: self
-                    .topics
-                    .iter()
-                    .zip(&self.counts)
-                    .map(|(t, &c)| TopicWithCount {
-                        topic_metadata: TopicMetadata {
-                            name: t.name.clone(),
-                            type_name: t.type_name.clone(),
-                            serialization_format: "cdr".into(),
-                            offered_qos_profiles: serde_yaml::Value::Sequence(
-                                t.offered_qos.iter().map(OfferedQos::to_yaml).collect(),
-                            ),
-                            type_description_hash: t.type_hash.clone(),
-                        },
-                        message_count: c,
-                    })
-                    .collect(),
-                compression_format: String::new(),
-                compression_mode: String::new(),
-                relative_file_paths: files.iter().map(|f| f.path.clone()).collect(),
-                files,
-                custom_data: None,
-                ros_distro: self.options.ros_distro.clone(),
-            },
+    /// Ends the current chunk (MCAP) or transaction (sqlite3), so that a recorder killed
+    /// after this loses nothing written before it.
+    pub fn flush(&mut self) -> Result<(), BagError> {
+        match self.current.as_mut() {
+            Some(Open::Mcap(f)) => f.flush(),
+            Some(Open::Sqlite(f)) => f.flush(),
+            None => Ok(()),
         }
     }
 
+    /// The metadata of what is written so far.
+    pub fn metadata(&self) -> MetadataFile {
+        describe(
+            self.options.storage,
+            &self.options.ros_distro,
+            &self.topics,
+            &self.counts,
+            &self.files,
+        )
+    }
+
     fn write_metadata_file(&self) -> Result<(), BagError> {
-        let path = self.dir.join("metadata.yaml");
-        let tmp = self.dir.join(".metadata.yaml.tmp");
-        std::fs::write(&tmp, self.metadata().to_yaml()).map_err(|e| BagError::io(&tmp, e))?;
-        std::fs::rename(&tmp, &path).map_err(|e| BagError::io(&path, e))
+        write_metadata_file(&self.dir, &self.metadata())
     }
 
     /// Finishes the last file and writes `metadata.yaml`; returns the final metadata.
@@ -290,6 +255,75 @@ impl BagWriter {
         self.write_metadata_file()?;
         Ok(self.metadata())
     }
+}
+
+/// The metadata of a bag of `files` holding `topics`, `counts[i]` messages of topic `i`.
+pub fn describe(
+    storage: Storage,
+    ros_distro: &str,
+    topics: &[TopicInfo],
+    counts: &[u64],
+    files: &[FileStats],
+) -> MetadataFile {
+    let written: Vec<&FileStats> = files.iter().filter(|f| f.count > 0).collect();
+    let first = written.iter().map(|f| f.first).min().unwrap_or(0);
+    let last = written.iter().map(|f| f.last).max().unwrap_or(0);
+    let files: Vec<FileMetadata> = files
+        .iter()
+        .map(|f| FileMetadata {
+            path: f.path.clone(),
+            starting_time: SinceEpoch {
+                nanoseconds_since_epoch: f.first,
+            },
+            duration: Nanoseconds {
+                nanoseconds: f.last - f.first,
+            },
+            message_count: f.count,
+        })
+        .collect();
+    MetadataFile {
+        rosbag2_bagfile_information: BagMetadata {
+            version: VERSION,
+            storage_identifier: storage.identifier().into(),
+            duration: Nanoseconds {
+                nanoseconds: last - first,
+            },
+            starting_time: SinceEpoch {
+                nanoseconds_since_epoch: first,
+            },
+            message_count: counts.iter().sum(),
+            topics_with_message_count: topics
+                .iter()
+                .zip(counts)
+                .map(|(t, &c)| TopicWithCount {
+                    topic_metadata: TopicMetadata {
+                        name: t.name.clone(),
+                        type_name: t.type_name.clone(),
+                        serialization_format: "cdr".into(),
+                        offered_qos_profiles: serde_yaml::Value::Sequence(
+                            t.offered_qos.iter().map(OfferedQos::to_yaml).collect(),
+                        ),
+                        type_description_hash: t.type_hash.clone(),
+                    },
+                    message_count: c,
+                })
+                .collect(),
+            compression_format: String::new(),
+            compression_mode: String::new(),
+            relative_file_paths: files.iter().map(|f| f.path.clone()).collect(),
+            files,
+            custom_data: None,
+            ros_distro: ros_distro.to_string(),
+        },
+    }
+}
+
+/// Writes `metadata` as `dir/metadata.yaml` (through a temporary file, renamed over it).
+pub fn write_metadata_file(dir: &Path, metadata: &MetadataFile) -> Result<(), BagError> {
+    let path = dir.join("metadata.yaml");
+    let tmp = dir.join(".metadata.yaml.tmp");
+    std::fs::write(&tmp, metadata.to_yaml()).map_err(|e| BagError::io(&tmp, e))?;
+    std::fs::rename(&tmp, &path).map_err(|e| BagError::io(&path, e))
 }
 
 impl Drop for BagWriter {

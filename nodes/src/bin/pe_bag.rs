@@ -5,6 +5,7 @@
 //!   pe_bag play BAG [--rate R | --fast] [--remap FROM:=TO]... [--topics T...] [--ros-args ...]
 //!   pe_bag plot BAG [-o PREFIX]        writes PREFIX.png and PREFIX.svg (default: BAG_plot)
 //!   pe_bag typehash [TYPE...]          the RIHS01 hashes bags record (default: every type known)
+//!   pe_bag reindex BAG                 repairs a bag its recorder did not close, and its metadata
 //!
 //! Exit codes: 0 done, 2 bad arguments or an unreadable bag, 1 a failure while playing.
 
@@ -69,6 +70,34 @@ enum Command {
     /// The RIHS01 type hash (REP 2011) this suite records for each message type, one
     /// `TYPE HASH` line each: the given types (`pkg/msg/Name`), or every type it knows.
     Typehash { types: Vec<String> },
+    /// Repair a bag whose recorder was killed or lost power, as `ros2 bag reindex` does:
+    /// rewrites `metadata.yaml` from what the files hold, ends an MCAP file that stops early
+    /// after its last complete chunk (with its summary and footer), folds a sqlite3 file's
+    /// write-ahead log in.
+    Reindex { bag: PathBuf },
+}
+
+fn reindex(bag: &Path) -> Result<(), NodeError> {
+    let r = pe_hybrid_nodes::bag::reindex::reindex(bag)
+        .map_err(|e| NodeError::Config(e.to_string()))?;
+    for f in &r.files {
+        match &f.repaired {
+            Some(why) => println!(
+                "repaired:  {} ({} messages): {why}",
+                f.path.display(),
+                f.messages
+            ),
+            None => println!("whole:     {} ({} messages)", f.path.display(), f.messages),
+        }
+    }
+    let info = &r.metadata.rosbag2_bagfile_information;
+    println!(
+        "reindexed: {} ({} messages in {} file(s); metadata.yaml written)",
+        bag.display(),
+        info.message_count,
+        info.files.len()
+    );
+    Ok(())
 }
 
 fn typehash(types: &[String]) -> Result<(), NodeError> {
@@ -111,7 +140,8 @@ fn info(bag: &Path, json: bool) -> Result<(), NodeError> {
         println!(
             "{}",
             serde_json::json!({"bag": bag.display().to_string(), "storage": r.storage.identifier(),
-                "files": files, "messages": n, "duration": seconds, "topics": topics})
+                "files": files, "messages": n, "duration": seconds, "topics": topics,
+                "damage": r.damage})
         );
     } else {
         println!("bag:       {}", bag.display());
@@ -124,6 +154,9 @@ fn info(bag: &Path, json: bool) -> Result<(), NodeError> {
         for (t, c) in r.topics.iter().zip(&counts) {
             println!("topic:     {} | {} | {c} messages", t.name, t.type_name);
         }
+        for d in &r.damage {
+            println!("damaged:   {d}");
+        }
     }
     Ok(())
 }
@@ -131,6 +164,9 @@ fn info(bag: &Path, json: bool) -> Result<(), NodeError> {
 fn plot_bag(bag: &Path, output: Option<PathBuf>) -> Result<(), NodeError> {
     let mut r = BagReader::open(bag).map_err(|e| NodeError::Config(e.to_string()))?;
     let series = bag_series::series_from_bag(&mut r).map_err(NodeError::Config)?;
+    for d in &r.damage {
+        eprintln!("warning: {d}");
+    }
     let prefix = output.unwrap_or_else(|| {
         let name = bag
             .file_name()
@@ -154,6 +190,7 @@ fn main() -> std::process::ExitCode {
             Command::Info { bag, json } => info(&bag, json),
             Command::Plot { bag, output } => plot_bag(&bag, output),
             Command::Typehash { types } => typehash(&types),
+            Command::Reindex { bag } => reindex(&bag),
             Command::Play {
                 bag,
                 rate,

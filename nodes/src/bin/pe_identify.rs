@@ -57,6 +57,9 @@ struct Cli {
 fn read(path: &Path, all_rows: bool) -> Result<Record, String> {
     let mut bag = BagReader::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let r = record_from_bag(&mut bag, all_rows).map_err(|e| format!("{}: {e}", path.display()))?;
+    for d in &bag.damage {
+        eprintln!("pe_identify: warning: {d}");
+    }
     eprintln!(
         "pe_identify: {}: {} joint states{}, {} rows used ({:.1} s in {} span(s))",
         path.display(),

@@ -185,7 +185,7 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
         )
         .map_err(cfg)?;
     let traj_sub = rn
-        .subscription::<HybridTrajectory>(topics::PLANNER_TRAJECTORY, qos::latched())
+        .subscription::<HybridTrajectory>(topics::PLANNER_TRAJECTORY, qos::plans())
         .map_err(cfg)?;
     // Deep queues: a lockstep run streams faster than real time and every sample counts.
     let js_sub = rn

@@ -2,6 +2,7 @@
 //! `planner/trajectory` (a new one takes over at its own start, [`PlanFollower`]), answer every joint state with one command stamped like it, go safe
 //! (and say so on `/diagnostics`) when the joint states stop, and reject bad input.
 
+use super::bridge_status::BridgeStatus;
 use super::{shutdown_signal, NodeError};
 use crate::convert::planned_trajectory;
 use crate::ros::params::NodeParams;
@@ -103,7 +104,7 @@ pub async fn run<L: ControlLaw>(
     let cfg = |e: String| NodeError::Config(e);
     let mut law = make_law(&rn.params()).map_err(cfg)?;
     let traj_sub = rn
-        .subscription::<HybridTrajectory>(topics::PLANNER_TRAJECTORY, qos::latched())
+        .subscription::<HybridTrajectory>(topics::PLANNER_TRAJECTORY, qos::plans())
         .map_err(cfg)?;
     let js_sub = rn
         .subscription::<JointState>(topics::JOINT_STATES, qos::reliable(10))
@@ -117,6 +118,13 @@ pub async fn run<L: ControlLaw>(
     let suite_sub = rn
         .subscription::<StringMsg>(topics::SUITE, qos::latched())
         .map_err(cfg)?;
+    let diag_sub = rn
+        .subscription::<DiagnosticArray>("/diagnostics", qos::reliable(100))
+        .map_err(cfg)?;
+    let bridge_name = rn
+        .names
+        .resolve("plant_bridge")
+        .map_err(|e| cfg(e.to_string()))?;
     let state_pub = if L::CONTROLLER_STATE {
         Some(
             rn.publisher::<JointTrajectoryControllerState>("~/controller_state", qos::reliable(10))
@@ -138,6 +146,9 @@ pub async fn run<L: ControlLaw>(
     let mut states = Box::pin(js_sub.async_stream());
     let mut pams = Box::pin(pam_sub.async_stream());
     let mut suites = Box::pin(suite_sub.async_stream());
+    let mut diags = Box::pin(diag_sub.async_stream());
+    // Whether the plant bridge applies commands, as far as its diagnostics tell.
+    let mut bridge_applies = true;
     // While the suite block differs from the plant bridge's: its diagnostic (and only safe
     // commands are sent).
     let mut mismatch: Option<String> = None;
@@ -186,6 +197,18 @@ pub async fn run<L: ControlLaw>(
                     }
                     Err(e) => log.warn(&format!("unreadable suite block from the plant bridge: {e}")),
                 }
+            }
+            Some(Ok((m, _))) = diags.next() => {
+                let Some(b) = BridgeStatus::from_diagnostics(&m, &bridge_name) else { continue };
+                let applies = b.applies_commands();
+                if bridge_applies && !applies && follower.current().is_some() {
+                    // Nothing of before may act once it applies commands again: the arm
+                    // has gone elsewhere meanwhile.
+                    log.info(&format!("the plant bridge stopped applying commands ({}): the plans followed are dropped", b.mode));
+                    follower.clear();
+                    let _ = law.safe(Header::at(ros2_client::builtin_interfaces::Time::from_nanos(0)));
+                }
+                bridge_applies = applies;
             }
             Some(r) = trajs.next() => match r {
                 Ok((m, _)) => match planned_trajectory(&m) {
@@ -324,14 +347,18 @@ pub async fn run<L: ControlLaw>(
             _ = watchdog.tick() => {
                 let limit = Duration::from_secs_f64(params.period() * params.stale_periods() as f64);
                 if let Some((at, header, t)) = &last_state {
-                    if !stale && at.elapsed() > limit {
-                        stale = true;
+                    if at.elapsed() > limit {
                         let msg = format!("no joint state for {} periods: safe command", params.stale_periods());
-                        log.warn(&msg);
-                        match cmd_pub.publish(law.safe(header.clone())) {
-                            Ok(()) => published += 1,
-                            Err(_) => failed += 1,
+                        if !stale {
+                            stale = true;
+                            log.warn(&msg);
+                            match cmd_pub.publish(law.safe(header.clone())) {
+                                Ok(()) => published += 1,
+                                Err(_) => failed += 1,
+                            }
                         }
+                        // Said again once a second while it lasts (a monitor that joins
+                        // late, or a report lost, still sees it).
                         diag.report(DiagnosticStatus::WARN, &msg, &[], *t);
                     }
                 }

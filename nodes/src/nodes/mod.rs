@@ -1,5 +1,6 @@
 //! The suite's nodes, each a thin adapter: parameters -> core -> messages.
 
+pub mod bridge_status;
 pub mod control_loop;
 pub mod execution;
 pub mod motor_stabilizer;

@@ -109,6 +109,9 @@ pub async fn play(bag: &Path, opts: &PlayOptions, args: &RosArgs) -> Result<Play
     let messages = reader
         .read_all()
         .map_err(|e| NodeError::Config(e.to_string()))?;
+    for d in &reader.damage {
+        eprintln!("warning: {d}");
+    }
     if let Some(t) = opts
         .topics
         .iter()

@@ -115,6 +115,10 @@ enum Taken {
     Undecodable(usize, String),
 }
 
+/// How often the bag writer ends its chunk (MCAP) or transaction (sqlite3), so that what a
+/// killed recorder leaves reads up to this long before the kill.
+pub const FLUSH_PERIOD: Duration = Duration::from_secs(1);
+
 fn now_ns() -> u64 {
     SystemTime::now()
         .duration_since(SystemTime::UNIX_EPOCH)
@@ -154,7 +158,7 @@ macro_rules! any_sub {
 
         impl AnySub {
             fn new(ros: &mut RosNode<RecorderParams>, t: &SuiteTopic) -> Result<Self, String> {
-                let q = if t.qos.transient_local { qos::latched() } else { qos::reliable(t.recorder_depth) };
+                let q = if t.qos.transient_local { qos::latched_depth(t.recorder_depth) } else { qos::reliable(t.recorder_depth) };
                 Ok(match t.kind {
                     $(Kind::$t => AnySub::$t(ros.subscription(t.name, q)?)),*
                 })
@@ -248,8 +252,19 @@ pub async fn run() -> Result<(), NodeError> {
         .name("bag writer".into())
         .spawn(move || {
             let result = (|| {
-                for m in rx {
-                    writer.write(&m)?;
+                // Every FLUSH_PERIOD the chunk or transaction in progress is ended: a
+                // recorder killed, or a power cut, loses at most that much.
+                let mut flush_at = Instant::now() + FLUSH_PERIOD;
+                loop {
+                    match rx.recv_timeout(flush_at.saturating_duration_since(Instant::now())) {
+                        Ok(m) => writer.write(&m)?,
+                        Err(mpsc::RecvTimeoutError::Timeout) => {}
+                        Err(mpsc::RecvTimeoutError::Disconnected) => break,
+                    }
+                    if Instant::now() >= flush_at {
+                        writer.flush()?;
+                        flush_at = Instant::now() + FLUSH_PERIOD;
+                    }
                 }
                 writer.close()
             })();

@@ -16,7 +16,9 @@ pub fn reliable(depth: usize) -> QosProfile {
 
 /// The 250 Hz streams (states and commands): reliable, volatile, keep last 250, one second of
 /// samples. A subscriber that stalls (a recorder writing to disk, a Python peer) is resent what
-/// it missed instead of losing it; a controller reads the latest sample either way.
+/// it missed within that second; one further behind is told by a GAP that the older samples
+/// are gone (a KEEP_LAST writer keeps only its depth, so a lagging reader cannot grow its
+/// memory). A controller reads the latest sample either way.
 pub fn stream() -> QosProfile {
     reliable(STREAM_DEPTH)
 }
@@ -24,11 +26,27 @@ pub fn stream() -> QosProfile {
 /// History depth of [`stream`].
 pub const STREAM_DEPTH: usize = 250;
 
-/// Reliable, transient local, keep last 1: the planned trajectory, so a late controller still
-/// gets the latest plan.
+/// Reliable, transient local, keep last 1: the latest of a state (the suite block, the robot
+/// description), for late subscribers.
 pub fn latched() -> QosProfile {
-    reliable(1).durability(Durability::TransientLocal)
+    latched_depth(1)
 }
+
+/// Reliable, transient local, keep last `depth`.
+pub fn latched_depth(depth: usize) -> QosProfile {
+    reliable(depth).durability(Durability::TransientLocal)
+}
+
+/// The planned trajectories: reliable, transient local, keep last [`PLAN_DEPTH`]. A plan and
+/// the policies or the controlled end published right after it all reach the controllers (a
+/// writer keeps only its depth, whether or not its readers have acknowledged), and a late
+/// controller gets the latest few in the order sent, the newest last.
+pub fn plans() -> QosProfile {
+    latched_depth(PLAN_DEPTH)
+}
+
+/// History depth of [`plans`].
+pub const PLAN_DEPTH: usize = 4;
 
 /// Services: reliable, volatile, keep last 10 (rmw's service default).
 pub fn services() -> QosProfile {

@@ -6,7 +6,6 @@
 //! the `~/execute_task` action (plan, execute, feedback, cancel, result) and `~/stop`
 //! ([`serve`]).
 
-mod bridge_status;
 mod mpc_loop;
 mod serve;
 pub use serve::run;

@@ -8,10 +8,10 @@
 //!
 //! [`PlanFollower`]: pe_hybrid::control::PlanFollower
 
-use super::bridge_status::BridgeStatus;
 use super::mpc_loop::{CycleStats, MpcOutput, MpcOutputs, MpcThread};
 use super::{failure, ignored_fields, interpret, solve, ArmState, PlannerParams, Request, Solved};
 use crate::convert::{joint_trajectory_msg, planned_trajectory, policy_msg, trajectory_msg};
+use crate::nodes::bridge_status::BridgeStatus;
 use crate::nodes::execution::{Execution, SolveReport};
 use crate::nodes::{shutdown_signal, NodeError};
 use crate::ros::diagnostics::Diagnostics;
@@ -324,6 +324,10 @@ impl Planner {
                 if t >= a.stamp && theta.is_finite() && rate.is_finite() {
                     (a.stamp, a.theta, a.theta_dot) = (t, theta, rate);
                     a.received = Instant::now();
+                    self.rest.push(t, theta);
+                    if let Some((_, e)) = self.goal.as_mut() {
+                        e.joint_state(t, theta, rate);
+                    }
                 }
             }
         }
@@ -890,10 +894,10 @@ pub async fn run() -> Result<(), NodeError> {
         .map_err(cfg)?;
     let out = Outlets {
         traj: rn
-            .publisher::<HybridTrajectory>("~/trajectory", qos::latched())
+            .publisher::<HybridTrajectory>("~/trajectory", qos::plans())
             .map_err(cfg)?,
         joint: rn
-            .publisher::<JointTrajectory>("~/joint_trajectory", qos::latched())
+            .publisher::<JointTrajectory>("~/joint_trajectory", qos::plans())
             .map_err(cfg)?,
     };
     let js_sub = rn
@@ -1055,8 +1059,12 @@ pub async fn run() -> Result<(), NodeError> {
                         let why = format!("the arm did not come to rest within {REST_WAIT} s (it moves with no plan in force): nothing was planned");
                         p.end_waiting(GoalEndStatus::Aborted, end_reason::ABORTED, &why);
                     } else if p.waiting.is_some() && p.rest.at_rest() {
-                        let w = p.waiting.take().expect("checked");
                         let params = p.rn.params();
+                        if let Some(why) = p.cannot_execute(&params) {
+                            p.end_waiting(GoalEndStatus::Aborted, end_reason::ABORTED, &format!("the arm came to rest, but {why}"));
+                            continue;
+                        }
+                        let w = p.waiting.take().expect("checked");
                         p.log.info(&format!("goal {:?}: the arm is at rest, planning it", w.handle.goal_id()));
                         p.begin_goal(w.handle, w.request, w.mpc, &params, &mut js).await;
                     }
@@ -1076,6 +1084,9 @@ pub async fn run() -> Result<(), NodeError> {
                     r.end_reason = end_reason::ABORTED.into();
                     r.message = format!("{}; {why}", r.message);
                     send_result(&server, h, GoalEndStatus::Aborted, r, p.log.clone());
+                } else if lost && p.waiting.is_some() {
+                    let why = format!("no joint state for {patience:.1} s: the arm's state is unknown, nothing was planned");
+                    p.end_waiting(GoalEndStatus::Aborted, end_reason::ABORTED, &why);
                 } else if let Some(w) = &p.waiting {
                     let f = ExecuteTaskFeedback {
                         phase: "waiting_for_rest".into(),
@@ -1104,9 +1115,10 @@ pub async fn run() -> Result<(), NodeError> {
                 let envelope = p.envelope(&params);
                 let refusal = match interpret(&goal_request(&goal), &params, &envelope) {
                     Err(e) => Some(e),
-                    Ok(_) if p.goal.is_some() && params.busy_goal == "reject" => Some(format!(
-                        "goal {} is executing (parameter busy_goal = reject): cancel it first",
-                        p.goal.as_ref().map_or(String::new(), |(h, _)| format!("{:?}", h.goal_id())))),
+                    Ok(_) if params.busy_goal == "reject" && (p.goal.is_some() || p.waiting.is_some()) => {
+                        let busy = p.goal.as_ref().map(|(h, _)| h.goal_id()).or(p.waiting.as_ref().map(|w| w.handle.goal_id()));
+                        Some(format!("goal {busy:?} is executing (parameter busy_goal = reject): cancel it first"))
+                    }
                     Ok(_) => p.cannot_execute(&params),
                 };
                 if let Some(why) = refusal {
@@ -1147,17 +1159,13 @@ pub async fn run() -> Result<(), NodeError> {
             r = server.receive_cancel_request() => {
                 let Ok(cancel) = r else { continue };
                 let waiting = p.waiting.as_ref().map(|w| w.handle.goal_id()).filter(|id| cancel.contains_goal(id));
-                if let Some(id) = waiting {
-                    if let Err(e) = server.respond_to_cancel_requests(&cancel, std::iter::once(id)).await {
-                        p.log.warn(&format!("could not answer a cancel request: {e:?}"));
-                    }
-                    p.end_waiting(GoalEndStatus::Canceled, end_reason::CANCELED, "canceled before the arm came to rest: nothing was planned");
-                    continue;
-                }
                 let mine = p.goal.as_ref().map(|(h, _)| h.goal_id()).filter(|id| cancel.contains_goal(id));
-                let ids: Vec<_> = mine.into_iter().collect();
+                let ids: Vec<_> = waiting.into_iter().chain(mine).collect();
                 if let Err(e) = server.respond_to_cancel_requests(&cancel, ids.into_iter()).await {
                     p.log.warn(&format!("could not answer a cancel request: {e:?}"));
+                }
+                if waiting.is_some() {
+                    p.end_waiting(GoalEndStatus::Canceled, end_reason::CANCELED, "canceled before the arm came to rest: nothing was planned");
                 }
                 if mine.is_some() && p.goal.as_ref().is_some_and(|(_, e)| e.ending().is_none()) {
                     let params = p.rn.params();
@@ -1175,6 +1183,7 @@ pub async fn run() -> Result<(), NodeError> {
             Some(r) = stops.next() => {
                 let Ok((id, _)) = r else { continue };
                 let params = p.rn.params();
+                p.end_waiting(GoalEndStatus::Aborted, end_reason::STOPPED, "stopped through ~/stop before the arm came to rest: nothing was planned");
                 let already = p.goal.as_ref().and_then(|(_, e)| e.ending());
                 let reply = match already {
                     Some(reason) => TriggerResponse { success: true, message: format!("already ending ({reason})") },

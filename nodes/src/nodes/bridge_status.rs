@@ -1,7 +1,9 @@
-//! What the planner knows of the plant bridge beyond the joint states: whether it applies the
-//! controllers' commands, read from its `/diagnostics` (key `mode`). Joint states keep
-//! coming while the bridge is inactive or a fault is latched, so without this a goal would
-//! run to its end on an arm that nobody drives, and report success.
+//! What the planner and the controllers know of the plant bridge beyond the joint states:
+//! whether it applies the controllers' commands, read from its `/diagnostics` (key `mode`).
+//! Joint states keep coming while the bridge is inactive or a fault is latched, so without
+//! this a goal would run to its end on an arm that nobody drives and report success, and a
+//! controller would go on following a plan that the bridge, activated again, would apply
+//! from wherever the arm has gone meanwhile.
 
 use pe_hybrid_msgs::DiagnosticArray;
 

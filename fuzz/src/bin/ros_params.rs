@@ -1,0 +1,4 @@
+//! `pe_hybrid_nodes::fuzz_targets::ros_params` under AFL++ (tests/fuzz.sh).
+fn main() {
+    afl::fuzz!(|data: &[u8]| pe_hybrid_nodes::fuzz_targets::ros_params(data));
+}
