@@ -33,6 +33,7 @@ ROOT=$(cd "$(dirname "$0")/.." && pwd)
 MIN=${1:-10}
 source "$ROOT/tests/interop/common.sh"
 source "$ROOT/tests/common/two_hosts.sh"
+source "$ROOT/tests/common/rss.sh"
 bins_and_python "${2:-}" "${3:-}"
 [ "$(id -u)" -eq 0 ] || { echo "error: tests/cross_host.sh needs root (ip netns)" >&2; exit 2; }
 # Stale test hosts of an earlier run that was killed: their nodes would still stream.
@@ -86,16 +87,7 @@ bridge_started=$SECONDS
 end=$((SECONDS + MIN * 60))
 
 # --- memory: every node's RSS every 10 s ---------------------------------------------------
-(
-  while :; do
-    t=$((SECONDS - bridge_started))
-    for n in "${!PID[@]}"; do
-      rss=$(awk '/^VmRSS:/ { print $2 }' "/proc/${PID[$n]}/status" 2>/dev/null)
-      [ -n "$rss" ] && echo "$t $n $rss"
-    done
-    sleep 10
-  done
-) > "$W/rss.txt" &
+rss_sampler "$bridge_started" > "$W/rss.txt" &
 sampler=$!
 
 passed=0 failed=0

@@ -80,6 +80,8 @@ if [ -x tests/interop/run_interop.sh ]; then
     echo "soak: 0 passed, 1 failed" >> "$log"; status=1
   fi
   rm -f "$log.soak"
+  echo "== the planner's memory against 300 new clients in a row"
+  if ! tests/clients_memory.sh 300 target/release 2>&1 | tee -a "$log"; then status=1; fi
 fi
 # Coverage-guided fuzzing of every parser, 20 s a target: cargo-afl and the instrumented
 # build first (crates.io), then the fuzzers in the namespace.
@@ -94,7 +96,7 @@ if grep -qE '^FAIL |--- FAILED$|^test .* FAILED$' "$log"; then
   echo "== what failed"
   grep -E '^FAIL |--- FAILED$|^test .* FAILED$' "$log" | cut -c1-400
 fi
-awk '/^test result:|^demo:|^cold set-up:|^fuzz:|^interop:|^ros2:|^lifecycle interop:|^bag interop:|^cross-host:|^soak:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+awk '/^test result:|^demo:|^cold set-up:|^fuzz:|^clients memory:|^interop:|^ros2:|^lifecycle interop:|^bag interop:|^cross-host:|^soak:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
      END { printf "tests: %d passed, %d failed\n", p, f }' "$log"
 rm -f "$log"
 exit "$status"

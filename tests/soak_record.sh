@@ -17,6 +17,7 @@ set -uo pipefail
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
 MIN=${1:-10}
 source "$ROOT/tests/interop/common.sh"
+source "$ROOT/tests/common/rss.sh"
 bins_and_python "${2:-}" "${3:-}"
 in_loopback_netns "$0" "$MIN" "$BIN" "$PY"
 export ROS_DOMAIN_ID=19 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_LOCALHOST_ONLY=1
@@ -39,16 +40,7 @@ sleep 2
 "$BIN/plant_bridge" --ros-args --params-file "$P" -p "stats_file:=$W/bridge.json" -p wait_for_subscribers:=4 > "$W/plant_bridge.log" 2>&1 & PID[plant_bridge]=$!
 bridge_started=$SECONDS
 end=$((SECONDS + MIN * 60))
-(
-  while :; do
-    t=$((SECONDS - bridge_started))
-    for n in "${!PID[@]}"; do
-      rss=$(awk '/^VmRSS:/ { print $2 }' "/proc/${PID[$n]}/status" 2>/dev/null)
-      [ -n "$rss" ] && echo "$t $n $rss"
-    done
-    sleep 10
-  done
-) > "$W/rss.txt" &
+rss_sampler "$bridge_started" > "$W/rss.txt" &
 SAMPLER=$!
 requests=0
 while ((SECONDS < end - 10)); do

@@ -5,7 +5,23 @@
 //! controller would go on following a plan that the bridge, activated again, would apply
 //! from wherever the arm has gone meanwhile.
 
+use crate::ros::params::NodeParams;
+use crate::ros::{qos, RosNode};
 use pe_hybrid_msgs::DiagnosticArray;
+use ros2_client::Subscription;
+
+/// The subscription to `/diagnostics` that carries the bridge's status, and the bridge's
+/// fully qualified node name in `rn`'s namespace (for [`BridgeStatus::from_diagnostics`]).
+pub fn subscribe<P: NodeParams>(
+    rn: &mut RosNode<P>,
+) -> Result<(Subscription<DiagnosticArray>, String), String> {
+    let sub = rn.subscription::<DiagnosticArray>("/diagnostics", qos::reliable(100))?;
+    let bridge = rn
+        .names
+        .resolve("plant_bridge")
+        .map_err(|e| e.to_string())?;
+    Ok((sub, bridge))
+}
 
 /// The bridge's latest status.
 #[derive(Debug, Clone, PartialEq)]

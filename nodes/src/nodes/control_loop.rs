@@ -2,7 +2,7 @@
 //! `planner/trajectory` (a new one takes over at its own start, [`PlanFollower`]), answer every joint state with one command stamped like it, go safe
 //! (and say so on `/diagnostics`) when the joint states stop, and reject bad input.
 
-use super::bridge_status::BridgeStatus;
+use super::bridge_status::{self, BridgeStatus};
 use super::{shutdown_signal, NodeError};
 use crate::convert::planned_trajectory;
 use crate::ros::params::NodeParams;
@@ -118,13 +118,7 @@ pub async fn run<L: ControlLaw>(
     let suite_sub = rn
         .subscription::<StringMsg>(topics::SUITE, qos::latched())
         .map_err(cfg)?;
-    let diag_sub = rn
-        .subscription::<DiagnosticArray>("/diagnostics", qos::reliable(100))
-        .map_err(cfg)?;
-    let bridge_name = rn
-        .names
-        .resolve("plant_bridge")
-        .map_err(|e| cfg(e.to_string()))?;
+    let (diag_sub, bridge_name) = bridge_status::subscribe(&mut rn).map_err(cfg)?;
     let state_pub = if L::CONTROLLER_STATE {
         Some(
             rn.publisher::<JointTrajectoryControllerState>("~/controller_state", qos::reliable(10))

@@ -11,7 +11,7 @@
 use super::mpc_loop::{CycleStats, MpcOutput, MpcOutputs, MpcThread};
 use super::{failure, ignored_fields, interpret, solve, ArmState, PlannerParams, Request, Solved};
 use crate::convert::{joint_trajectory_msg, planned_trajectory, policy_msg, trajectory_msg};
-use crate::nodes::bridge_status::BridgeStatus;
+use crate::nodes::bridge_status::{self, BridgeStatus};
 use crate::nodes::execution::{Execution, SolveReport};
 use crate::nodes::{shutdown_signal, NodeError};
 use crate::ros::diagnostics::Diagnostics;
@@ -912,13 +912,7 @@ pub async fn run() -> Result<(), NodeError> {
     let suite_sub = rn
         .subscription::<StringMsg>(topics::SUITE, qos::latched())
         .map_err(cfg)?;
-    let diag_sub = rn
-        .subscription::<DiagnosticArray>("/diagnostics", qos::reliable(100))
-        .map_err(cfg)?;
-    let bridge_name = rn
-        .names
-        .resolve("plant_bridge")
-        .map_err(|e| cfg(e.to_string()))?;
+    let (diag_sub, bridge_name) = bridge_status::subscribe(&mut rn).map_err(cfg)?;
     let diag = rn.diagnostics().map_err(cfg)?;
     rn.spin().map_err(cfg)?;
     let log = rn.logger.clone();
