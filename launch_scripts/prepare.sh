@@ -1,7 +1,6 @@
 #!/usr/bin/env bash
 # Everything that needs a registry, for the scripts that start DDS participants: they call it
-# before they enter the loopback-only namespace (launch_scripts/loopback_only.sh), where no
-# registry can be reached. The Debian packages and the patched DDS stack
+# before they enter their loopback-only network namespace, where no registry can be reached. The Debian packages and the patched DDS stack
 # (launch_scripts/setup_debian.sh), every crate the workspace needs (cargo fetch), then the
 # release build of the nodes. Each step does nothing when it is already done.
 #   launch_scripts/prepare.sh [--python] [--no-build]

@@ -17,7 +17,7 @@ BIN=${2:-$ROOT/target/release}
 case "$BIN" in /*) ;; *) BIN=$ROOT/$BIN ;; esac
 source "$ROOT/launch_scripts/loopback_only.sh" "$@"
 for n in planner plant_bridge pam_converter motor_stabilizer pe_request; do
-  [ -x "$BIN/$n" ] || { echo "error: $BIN/$n is missing (cargo build --release -p pe_hybrid_nodes --bins)" >&2; exit 2; }
+  [ -x "$BIN/$n" ] || { echo "error: $BIN/$n is missing: build the release binaries first, outside the namespace (launch_scripts/prepare.sh)" >&2; exit 2; }
 done
 ((N >= 120)) || { echo "error: CLIENTS must be 120 or more (the judged span starts at 60)" >&2; exit 2; }
 export ROS_DOMAIN_ID=23 ROS_LOCALHOST_ONLY=1 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
