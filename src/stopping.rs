@@ -267,7 +267,7 @@ pub fn stop_task(
         duration: 0.0,
         weights,
         motor_limit,
-        initial_state: Some(State::new(x0[0], x0[1], x0[2].max(0.0))),
+        initial_state: Some(x0),
         phases: Some(*settings),
     })
 }

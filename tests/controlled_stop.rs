@@ -222,3 +222,51 @@ fn a_swing_up_stopped_at_its_fastest_stops_within_the_band_and_is_lowered_to_res
     // is the speed and rest checks.
     check_brought_to_rest(&s, "swing-up stopped at its fastest", HeldTo::Plan, 0.25);
 }
+
+/// An arm swinging freely through the bottom with its muscle empty (the bridge was inactive,
+/// its valve vented): the planner brings it to rest from the state it measures. The muscle
+/// must fill before its wire pulls (a third of a second from empty), so the plan starts
+/// from the negative torque state its pressure stands for, and the arm follows the
+/// reference within a few millimetres of a radian: from a state of 0 N m the plan counted
+/// on a pull the muscle could not yet give, and the arm fell 0.5 rad short of it.
+#[test]
+fn a_freely_swinging_arm_with_an_empty_muscle_is_brought_to_rest_on_its_reference() {
+    let model = ModelParams::default();
+    let phases = PhaseSettings::default();
+    let config = SimConfig {
+        initial_velocity: 3.3,
+        ..SimConfig::default()
+    };
+    let measured = pe_hybrid::model::measured_state(&model, 0.0, 3.3, 0.0, 0.0);
+    assert!(measured[2] < -1.0, "an empty muscle's state: {measured}");
+    let base = Preset::builtin("paper-deg").unwrap();
+    let base_spec = base.to_spec(&Overrides::default()).unwrap();
+    let stop_spec = stop_task(
+        &[],
+        LEAD,
+        (measured, 0.0),
+        &pe_hybrid::model::HybridDynamics::new(&model),
+        base_spec.weights,
+        base_spec.motor_limit,
+        &phases,
+    )
+    .expect("a moving arm is brought to rest");
+    let stop = plan(&model, &stop_spec, &base.solver, |_| {}).unwrap();
+    let steps = (LEAD / model.dt).round() as usize + stop.solution.controls.len() + 250;
+    let mut plant = SimPlant::new(&model, &config);
+    let run = closed_loop::run_plans(
+        &mut plant,
+        &model,
+        &[(0.0, stop.executable(1, LEAD))],
+        PamPiGains::default(),
+        MotorSettings::default(),
+        steps,
+    )
+    .unwrap();
+    let s = Stopped {
+        run,
+        stop,
+        t_s: LEAD,
+    };
+    check_brought_to_rest(&s, "free swing, empty muscle", HeldTo::Reference, 0.05);
+}

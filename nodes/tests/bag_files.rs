@@ -307,6 +307,23 @@ fn truncated_and_corrupt_bags_are_named_errors() {
         "{e}"
     );
 
+    // Cut in half: the messages before the cut read, then the count in metadata.yaml names
+    // the bag short, and the file that stops early.
+    let cut = tmp.path().join("c");
+    write(&cut, BagOptions::default());
+    let file = cut.join("c_0.mcap");
+    let bytes = std::fs::read(&file).unwrap();
+    std::fs::write(&file, &bytes[..bytes.len() / 2]).unwrap();
+    let e = BagReader::open(&cut)
+        .unwrap()
+        .read_all()
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("truncated?") && e.contains("c_0.mcap: the file stops after"),
+        "{e}"
+    );
+
     let sql = tmp.path().join("s");
     write(
         &sql,

@@ -21,3 +21,23 @@ pub use params::{ModelParams, ParamError};
 pub type State = nalgebra::SVector<f64, 3>;
 /// Planner control `u = [u1, tau_m]`: the valve step (N m) and the motor torque (N m).
 pub type Control = nalgebra::SVector<f64, 2>;
+
+/// The planner state of an arm measured at `theta`, `theta_dot` with PAM torque `pam_torque`
+/// at pressure `pressure`: `tau_p` is the delivered torque, or, while the muscle is too empty
+/// for its wire to pull, the negative torque its pressure stands for
+/// ([`PamMap::lag_torque`]), so that a plan from it waits, as the arm does, while the valve
+/// fills the muscle.
+pub fn measured_state(
+    model: &ModelParams,
+    theta: f64,
+    theta_dot: f64,
+    pam_torque: f64,
+    pressure: f64,
+) -> State {
+    let tau_p = if pam_torque > 0.0 {
+        pam_torque
+    } else {
+        PamMap::new(&model.pam).lag_torque(pressure, theta).min(0.0)
+    };
+    State::new(theta, theta_dot, tau_p)
+}

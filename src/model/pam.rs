@@ -238,6 +238,22 @@ impl PamMap {
         self.force(pressure, alpha + f.max(0.0) / k)
     }
 
+    /// The state `tau_p` of the valve lag, eq. (10), that a measured pressure stands for at
+    /// joint angle `theta`: `r F` of eq. (2) *without* its clamp at 0, so a muscle below the
+    /// pressure at which its wire tightens has a negative state. The valve lags the
+    /// pressure, and at a fixed contraction eq. (2) is affine in it, so this torque lags
+    /// its target with the valve's time constant exactly: a plan started from it waits,
+    /// as the arm does, while the muscle fills to where it pulls (docs/model.md §6). Where
+    /// the wire is taut it is the delivered torque (at the unloaded contraction: the
+    /// tendon's stretch is left out).
+    pub fn lag_torque(&self, pressure: f64, theta: f64) -> f64 {
+        if !pressure.is_finite() || !theta.is_finite() {
+            return 0.0;
+        }
+        let (alpha, _) = self.clamp_alpha(self.contraction(theta));
+        self.p.pulley_radius * self.force_unclamped(pressure, alpha)
+    }
+
     /// The PAM torque `r F` at pressure and joint angle (before the torque limit of eq. 11).
     pub fn torque_at(&self, pressure: f64, theta: f64) -> Clamped<f64> {
         let f = self.force_at(pressure, theta);
@@ -282,6 +298,44 @@ mod tests {
                 let back = m.pressure_unclamped(m.force_unclamped(pressure, alpha), alpha);
                 assert!((back - pressure).abs() < 1e-12, "{back} for {pressure}");
             }
+        }
+    }
+
+    /// The valve lags the pressure (the simulated arm's `dP/dt = (P_c - P)/C`); the planner
+    /// lags the torque (eq. 10). Started from `lag_torque` of an empty muscle, eq. (10)'s
+    /// torque, clamped at 0 as eq. (12) delivers it, is what the lagging pressure delivers,
+    /// step by step, including the time the muscle takes to fill until its wire tightens.
+    /// Started from the delivered torque (0) instead, the plan's muscle pulls too early.
+    #[test]
+    fn the_torque_lag_from_lag_torque_is_the_pressure_lag_delivered() {
+        let model = ModelParams::default();
+        let m = PamMap::new(&model.pam);
+        let beta = crate::model::valve::beta(&model);
+        let decay = (-model.dt / model.valve.time_constant).exp();
+        for theta in [0.4, 0.9] {
+            let (p0, command) = (0.0, 0.18);
+            let target = m.lag_torque(command, theta);
+            assert!(
+                m.lag_torque(p0, theta) < -1.0,
+                "an empty muscle is slack at {theta}"
+            );
+            let (mut pressure, mut tau, mut from_zero) = (p0, m.lag_torque(p0, theta), 0.0f64);
+            let mut ahead = 0.0f64;
+            for _ in 0..250 {
+                pressure = command + (pressure - command) * decay;
+                tau += beta * (target - tau);
+                from_zero += beta * (target - from_zero);
+                let delivered = m.torque_at(pressure, theta).value;
+                assert!(
+                    (tau.max(0.0) - delivered).abs() < 1e-9,
+                    "{tau} vs {delivered}"
+                );
+                ahead = ahead.max(from_zero - delivered);
+            }
+            assert!(
+                ahead > 1.0,
+                "from 0 the lag runs ahead by {ahead} N m at {theta}"
+            );
         }
     }
 

@@ -7,10 +7,12 @@ whose steps are all "end": a cancel's or a stop's) brought the arm to rest, not 
 Checks, one line each, "ok NAME" or "FAIL NAME: why":
   bag_robot_description  /robot_description: one message, a URDF with the revolute joint knee
   bag_tf                 /tf: base_link -> shank, the rotation about y by the joint's angle
-  bag_controlled_ends    each cancel/stop plan in the bag: the arm follows its reference
-                         within 0.1 rad more than it was off it when it took over, never faster than in the second before it or than
-                         its reference asks (+0.5 rad/s), and hangs at rest (< 0.05 rad,
-                         < 0.05 rad/s) at its end
+  bag_controlled_ends    each controlled end in the bag (a cancel's, a stop's, a bring-to-rest),
+                         while it is in force (until its end or the next plan): the arm
+                         follows its reference within 0.1 rad more than it was off it when it
+                         took over, never faster than in the second before it or than its
+                         reference asks (+0.5 rad/s), and, when it runs to its end, hangs at
+                         rest (< 0.05 rad, < 0.05 rad/s) there
 """
 import math
 import sys
@@ -69,14 +71,31 @@ def main():
         why.append(f"rotation off the joint angle by {worst} rad")
     report("bag_tf", "; ".join(why[:3]), f"{len(tf)} messages, {matched} matched to a joint state, worst {worst:.2e} rad")
 
-    ends = [p for p in msgs["/pe_arm/planner/trajectory"]
-            if p.tracking_start == 0 and p.tracking_end == 0 and stamp(p.header) > 0]
-    why, details = [], []
+    # Each plan is in force from its start until it ends or the next plan starts (an MPC
+    # re-publishes its plan under the same id: that is one plan). A release (one step, no
+    # gains: the controllers drop what they follow because the bridge stopped applying
+    # commands) moves nothing, so it is not judged.
+    plans = [p for p in msgs["/pe_arm/planner/trajectory"] if stamp(p.header) > 0]
+    starts = sorted({(stamp(p.header), p.plan_id) for p in plans})
+    first = {}
+    for t, i in starts:
+        first.setdefault(i, t)
+    takeovers = sorted(first.values())
+    def superseded_at(t0):
+        return next((t for t in takeovers if t > t0 + 1e-6), math.inf)
+    def is_release(p):
+        return len(p.t) == 1 and not any(p.feedback_gains)
+    ends = [p for p in plans if p.tracking_start == 0 and p.tracking_end == 0]
+    releases = [p for p in ends if is_release(p)]
+    ends = [p for p in ends if not is_release(p)]
+    why, details = [], [f"{len(releases)} release(s) not judged"] if releases else []
     if not ends:
         why.append("no controlled end in the bag")
     for p in ends:
         t0, n, dt = stamp(p.header), len(p.t), p.dt
-        inside = [(t, th, v) for t, th, v in js if t0 <= t < t0 + n * dt]
+        until = min(t0 + n * dt, superseded_at(t0))
+        ran_to_end = until >= t0 + n * dt
+        inside = [(t, th, v) for t, th, v in js if t0 <= t < until]
         at_start = max((abs(v) for t, _, v in js if t0 - 1.0 <= t <= t0), default=0.0)
         ref_speed = max((abs(v) for v in p.theta_dot_ref), default=0.0)
         if not inside:
@@ -88,14 +107,15 @@ def main():
         start_off = abs(inside[0][1] - ref(inside[0][0]))
         top = max(abs(v) for _, _, v in inside)
         last = inside[-1]
-        details.append(f"plan {p.plan_id} from t = {t0:.3f} s, {n * dt:.1f} s: max |theta - ref| {err:.4f} rad (at its start {start_off:.4f}), "
+        details.append(f"plan {p.plan_id} from t = {t0:.3f} s, {n * dt:.1f} s"
+                       f"{'' if ran_to_end else f' (taken over at {until:.3f} s)'}: max |theta - ref| {err:.4f} rad (at its start {start_off:.4f}), "
                        f"max speed {top:.3f} (the second before {at_start:.3f}, its reference {ref_speed:.3f}) rad/s, "
                        f"end [{last[1]:.4f}, {last[2]:.4f}]")
         if err > start_off + 0.1:
             why.append(f"plan {p.plan_id}: {err:.3f} rad off its reference (at its start {start_off:.3f})")
         if top > max(at_start, ref_speed) + 0.5:
             why.append(f"plan {p.plan_id}: sped up to {top:.3f} rad/s")
-        if abs(last[1]) > 0.05 or abs(last[2]) > 0.05:
+        if ran_to_end and (abs(last[1]) > 0.05 or abs(last[2]) > 0.05):
             why.append(f"plan {p.plan_id}: not at rest at its end {last}")
     report("bag_controlled_ends", "; ".join(why), *details)
     return exit_code()

@@ -167,10 +167,16 @@ impl BagReader {
         if let Some(meta) = &self.metadata {
             let expected = meta.rosbag2_bagfile_information.message_count;
             if n < expected {
+                // Name the files that stop early: the bag directory alone does not say which.
+                let cut = if self.damage.is_empty() {
+                    String::new()
+                } else {
+                    format!(": {}", self.damage.join("; "))
+                };
                 return Err(BagError::corrupt(
                     &self.path,
                     format!(
-                        "metadata.yaml counts {expected} messages, the files hold {n} (truncated?)"
+                        "metadata.yaml counts {expected} messages, the files hold {n} (truncated?){cut}"
                     ),
                 ));
             }

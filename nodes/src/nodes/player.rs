@@ -68,14 +68,21 @@ macro_rules! any_pub {
         }
 
         impl AnyPub {
-            fn new(ros: &mut RosNode<NoParams>, name: &str, kind: Kind, t: &TopicInfo) -> Result<Self, String> {
+            fn new(ros: &mut RosNode<NoParams>, name: &str, kind: Kind, t: &TopicInfo, fast: bool) -> Result<Self, String> {
                 // As offered when recorded; a bag without QoS gets the suite's (the plan latched).
                 let latched = if t.offered_qos.is_empty() {
                     kind == Kind::HybridTrajectory
                 } else {
                     t.offered_qos.iter().any(|q| q.transient_local)
                 };
-                let q = if latched { qos::latched() } else { qos::stream() };
+                // As fast as possible, a stream keeps all it sends until acknowledged, so the
+                // player waits for its slowest subscriber instead of dropping (a KEEP_LAST
+                // writer keeps only its depth).
+                let q = match (latched, fast) {
+                    (true, _) => qos::latched(),
+                    (false, false) => qos::stream(),
+                    (false, true) => qos::paced_by_readers(),
+                };
                 Ok(match kind {
                     $(Kind::$t => AnyPub::$t(ros.publisher(name, q)?)),*
                 })
@@ -154,7 +161,8 @@ pub async fn play(bag: &Path, opts: &PlayOptions, args: &RosArgs) -> Result<Play
                     .iter()
                     .find(|(f, _)| *f == t.name)
                     .map_or(t.name.clone(), |(_, to)| to.clone());
-                let p = AnyPub::new(&mut ros, &name, kind, t).map_err(NodeError::Config)?;
+                let p = AnyPub::new(&mut ros, &name, kind, t, opts.rate.is_none())
+                    .map_err(NodeError::Config)?;
                 report.topics.push((name, 0));
                 pubs.push(Some((p, report.topics.len() - 1)));
             }

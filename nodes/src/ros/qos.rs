@@ -26,6 +26,14 @@ pub fn stream() -> QosProfile {
 /// History depth of [`stream`].
 pub const STREAM_DEPTH: usize = 250;
 
+/// Reliable, volatile, keep all: a writer that waits (`publish` returns `WouldBlock` after
+/// 20 ms) while its slowest reliable reader has not acknowledged a full send window, and
+/// never drops a sample that reader has not had. For `pe_bag play --fast`, which sends
+/// faster than any [`stream`] depth lasts.
+pub fn paced_by_readers() -> QosProfile {
+    reliable(STREAM_DEPTH).history(History::KeepAll)
+}
+
 /// Reliable, transient local, keep last 1: the latest of a state (the suite block, the robot
 /// description), for late subscribers.
 pub fn latched() -> QosProfile {

@@ -128,8 +128,24 @@ pub(super) struct ArmState {
     pub stamp: f64,
     pub theta: f64,
     pub theta_dot: f64,
+    /// The PAM torque the bridge measured last (`PamState.torque`) [N m].
     pub pam_torque: f64,
+    /// The PAM pressure with it (`PamState.pressure`) [MPa].
+    pub pam_pressure: f64,
     pub received: Instant,
+}
+
+impl ArmState {
+    /// The state a plan starts from ([`pe_hybrid::model::measured_state`]).
+    pub fn state(&self, model: &ModelParams) -> State {
+        pe_hybrid::model::measured_state(
+            model,
+            self.theta,
+            self.theta_dot,
+            self.pam_torque,
+            self.pam_pressure,
+        )
+    }
 }
 
 fn finite_non_negative(field: &str, v: f64) -> Result<Option<f64>, String> {

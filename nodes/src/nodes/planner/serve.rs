@@ -122,7 +122,7 @@ async fn solve_stop(
     let base = preset
         .to_spec(&Overrides::default())
         .map_err(|e| e.to_string())?;
-    let measured = State::new(arm.theta, arm.theta_dot, arm.pam_torque.max(0.0));
+    let measured = arm.state(&params.model);
     let Some(spec) = stop_task(
         &sent.iter().map(|r| (&r.plan, r.swing)).collect::<Vec<_>>(),
         t_s,
@@ -195,7 +195,8 @@ struct Planner {
     server: Arc<Server>,
     next_id: u64,
     arm: Option<ArmState>,
-    last_pam: f64,
+    /// The latest `PamState`: (torque, pressure).
+    last_pam: (f64, f64),
     mismatch: Option<String>,
     suite_seen: bool,
     /// The executed plans sent that may still be in force, in the order sent (a new one
@@ -276,14 +277,14 @@ impl Planner {
     /// Where the arm will be at `t_s`: predicted along the plans in force, or as measured.
     fn state_at(&self, t_s: f64) -> Option<State> {
         let a = self.arm?;
-        let measured = State::new(a.theta, a.theta_dot, a.pam_torque.max(0.0));
+        let model = self.rn.params().model;
         let plans: Vec<&PlannedTrajectory> = self.sent.iter().map(|r| &r.plan).collect();
         Some(predicted_state(
             &plans,
             t_s,
-            measured,
+            a.state(&model),
             a.stamp,
-            &pe_hybrid::model::HybridDynamics::new(&self.rn.params().model),
+            &pe_hybrid::model::HybridDynamics::new(&model),
         ))
     }
 
@@ -945,7 +946,7 @@ pub async fn run() -> Result<(), NodeError> {
         server: Arc::new(AsyncActionServer::new(action)),
         next_id,
         arm: None,
-        last_pam: 0.0,
+        last_pam: (0.0, 0.0),
         mismatch: None,
         suite_seen: false,
         sent: Vec::new(),
@@ -983,8 +984,8 @@ pub async fn run() -> Result<(), NodeError> {
                 None => mpc_rx = None,
             },
             Some(Ok((m, _))) = pam.next() => {
-                if m.torque.is_finite() {
-                    p.last_pam = m.torque;
+                if m.torque.is_finite() && m.pressure.is_finite() {
+                    p.last_pam = (m.torque, m.pressure);
                     if let Some((_, e)) = p.goal.as_mut() {
                         e.pam(to_seconds(&m.header.stamp), m.torque);
                     }
@@ -1037,13 +1038,14 @@ pub async fn run() -> Result<(), NodeError> {
                         stamp: to_seconds(&m.header.stamp),
                         theta: m.position[0],
                         theta_dot: m.velocity[0],
-                        pam_torque: p.last_pam,
+                        pam_torque: p.last_pam.0,
+                        pam_pressure: p.last_pam.1,
                         received: Instant::now(),
                     };
                     p.arm = Some(a);
                     p.rest.push(a.stamp, a.theta);
                     if let Some(m) = &p.mpc {
-                        m.thread.send(a.stamp, State::new(a.theta, a.theta_dot, a.pam_torque.max(0.0)));
+                        m.thread.send(a.stamp, a.state(&p.rn.params().model));
                     }
                     if let Some((_, e)) = p.goal.as_mut() {
                         e.joint_state(a.stamp, a.theta, a.theta_dot);
