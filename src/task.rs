@@ -280,9 +280,23 @@ impl HybridProblem {
         self.motor_limit
     }
 
-    /// The initial controls the planner starts from: hold the valve, motor off.
+    /// The initial controls the planner starts from: motor off, the valve held. From an
+    /// empty muscle (`tau_p < 0`, docs/model.md §4) the valve first fills it, toward the
+    /// target `|tau_p|`, until its torque reaches 0, and then holds: below 0 eq. (12)
+    /// delivers nothing whatever the valve does, so a guess that never filled the muscle
+    /// would give the solver no gradient toward using the PAM at all.
     pub fn initial_controls(&self) -> Vec<Control> {
-        vec![Control::zeros(); Problem::horizon(self)]
+        let n = Problem::horizon(self);
+        let beta = self.dynamics.beta();
+        let fill = -self.x0[2];
+        let mut tau = self.x0[2];
+        (0..n)
+            .map(|_| {
+                let u1 = if tau < 0.0 { fill - tau } else { 0.0 };
+                tau += beta * u1;
+                Control::new(u1, 0.0)
+            })
+            .collect()
     }
 }
 
