@@ -15,7 +15,7 @@
 
 use crate::control::PlannedTrajectory;
 use crate::cost::Weights;
-use crate::model::{Control, HybridDynamics, State};
+use crate::model::{Control, HybridDynamics, ModelParams, State};
 use crate::phases::{
     lower_and_settle, smooth_step, whole_periods, PhaseSettings, PhaseSpan, PhasedReference,
     SwingPhases,
@@ -178,6 +178,24 @@ pub fn stop_reference(
     })
 }
 
+/// Where an arm that moves with no plan in force, measured at `measured_at` (`theta`,
+/// `theta_dot`, PAM torque and pressure), will be at `t_s`: rolled forward under zero
+/// commands as [`predicted_state`] does, its muscle's pressure held, so that its torque
+/// state is the one that pressure stands for at the angle it will be at
+/// ([`crate::model::measured_state`]: an empty muscle's state depends on the contraction).
+pub fn free_state_at(
+    model: &ModelParams,
+    measured: (f64, f64, f64, f64),
+    measured_at: f64,
+    t_s: f64,
+) -> State {
+    let (theta, theta_dot, pam_torque, pressure) = measured;
+    let x0 = crate::model::measured_state(model, theta, theta_dot, pam_torque, pressure);
+    let x = predicted_state(&[], t_s, x0, measured_at, &HybridDynamics::new(model));
+    let moved = crate::model::measured_state(model, x[0], x[1], pam_torque, pressure);
+    State::new(x[0], x[1], if x0[2] < 0.0 { moved[2] } else { x[2] })
+}
+
 /// Where the arm will be at `t_s` while the controllers follow `plans` (in the order they
 /// were sent; each takes over at its own start, as [`crate::control::PlanFollower`] does):
 /// the model rolled forward from the arm as measured (`measured` at `measured_at`), step by
@@ -214,7 +232,7 @@ pub fn predicted_state(
     };
     while t + 0.5 * dt < t_s {
         let Some(s) = in_force(t) else { break };
-        let mut u = s.control + s.gain * (x - s.state);
+        let mut u = s.control + s.gain * s.deviation(&x);
         let m = s.motor_limit.unwrap_or(f64::INFINITY);
         u[1] = u[1].clamp(-m, m);
         x = dynamics.step(&x, &u);

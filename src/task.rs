@@ -283,8 +283,9 @@ impl HybridProblem {
     /// The initial controls the planner starts from: motor off, the valve held. From an
     /// empty muscle (`tau_p < 0`, docs/model.md §4) the valve first fills it, toward the
     /// target `|tau_p|`, until its torque reaches 0, and then holds: below 0 eq. (12)
-    /// delivers nothing whatever the valve does, so a guess that never filled the muscle
-    /// would give the solver no gradient toward using the PAM at all.
+    /// delivers nothing and passes no gradient, so the solver, started from a muscle that
+    /// never fills, would not find the PAM at all. (With the paper's printed `beta < 0`
+    /// the lag runs away from its target: nothing is filled.)
     pub fn initial_controls(&self) -> Vec<Control> {
         let n = Problem::horizon(self);
         let beta = self.dynamics.beta();
@@ -292,7 +293,11 @@ impl HybridProblem {
         let mut tau = self.x0[2];
         (0..n)
             .map(|_| {
-                let u1 = if tau < 0.0 { fill - tau } else { 0.0 };
+                let u1 = if tau < 0.0 && beta > 0.0 {
+                    fill - tau
+                } else {
+                    0.0
+                };
                 tau += beta * u1;
                 Control::new(u1, 0.0)
             })

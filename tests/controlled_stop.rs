@@ -225,10 +225,9 @@ fn a_swing_up_stopped_at_its_fastest_stops_within_the_band_and_is_lowered_to_res
 
 /// An arm swinging freely through the bottom with its muscle empty (the bridge was inactive,
 /// its valve vented): the planner brings it to rest from the state it measures. The muscle
-/// must fill before its wire pulls (a third of a second from empty), so the plan starts
-/// from the negative torque state its pressure stands for, and the arm follows the
-/// reference within a few millimetres of a radian: from a state of 0 N m the plan counted
-/// on a pull the muscle could not yet give, and the arm fell 0.5 rad short of it.
+/// must fill before its wire pulls (a third of a second from empty); the plan starts from the
+/// negative torque state its pressure stands for (`measured_state`), and the arm follows the
+/// reference within 0.05 rad.
 #[test]
 fn a_freely_swinging_arm_with_an_empty_muscle_is_brought_to_rest_on_its_reference() {
     let model = ModelParams::default();
@@ -237,14 +236,15 @@ fn a_freely_swinging_arm_with_an_empty_muscle_is_brought_to_rest_on_its_referenc
         initial_velocity: 3.3,
         ..SimConfig::default()
     };
-    let measured = pe_hybrid::model::measured_state(&model, 0.0, 3.3, 0.0, 0.0);
+    // Seen at t = 0, the stop's plan from t = LEAD: where the arm will be then.
+    let measured = pe_hybrid::stopping::free_state_at(&model, (0.0, 3.3, 0.0, 0.0), 0.0, LEAD);
     assert!(measured[2] < -1.0, "an empty muscle's state: {measured}");
     let base = Preset::builtin("paper-deg").unwrap();
     let base_spec = base.to_spec(&Overrides::default()).unwrap();
     let stop_spec = stop_task(
         &[],
         LEAD,
-        (measured, 0.0),
+        (measured, LEAD),
         &pe_hybrid::model::HybridDynamics::new(&model),
         base_spec.weights,
         base_spec.motor_limit,

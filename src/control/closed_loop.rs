@@ -119,7 +119,14 @@ pub fn run_mpc<P: Plant>(
         let first = j == 0;
         if first || !mpc.finished(m.time) {
             if first || run_cycle(j) {
-                let x = State::new(m.theta, m.theta_dot, m.pam_torque);
+                // As the planner's MPC thread gets it (`ArmState::state`).
+                let x = crate::model::measured_state(
+                    model,
+                    m.theta,
+                    m.theta_dot,
+                    m.pam_torque,
+                    m.pressure,
+                );
                 let t0 = std::time::Instant::now();
                 let c = mpc.cycle(m.time, x)?;
                 stats.cycle_seconds.push(t0.elapsed().as_secs_f64());

@@ -174,7 +174,7 @@ impl MotorController {
                 match self.hold_law(x, s.state[0]) {
                     Some((ff, fb)) => self.output_within(ff, fb, MotorMode::Lqr, s.motor_limit),
                     None => {
-                        let fb = (s.gain.row(1) * (x - s.state))[0];
+                        let fb = (s.gain.row(1) * s.deviation(x))[0];
                         self.output_within(s.control[1], fb, MotorMode::Plan, s.motor_limit)
                     }
                 }
@@ -188,7 +188,7 @@ impl MotorController {
                     self.output_within(ff, lqr(), MotorMode::Lqr, s.motor_limit)
                 } else {
                     self.holding = false;
-                    let fb = (s.gain.row(1) * (x - s.state))[0];
+                    let fb = (s.gain.row(1) * s.deviation(x))[0];
                     self.output_within(ff, fb, MotorMode::Plan, s.motor_limit)
                 }
             }

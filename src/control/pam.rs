@@ -129,10 +129,10 @@ impl PamController {
         measured_torque: f64,
         dt: f64,
     ) -> PressureOutput {
-        let now = self.map.pressure_for_torque(demand.torque, measured_angle);
+        let now = self.map.lag_pressure(demand.torque, measured_angle);
         let next = self
             .map
-            .pressure_for_torque(demand.next_torque, measured_angle + demand.angle_step);
+            .lag_pressure(demand.next_torque, measured_angle + demand.angle_step);
         let beta = 1.0 - (-dt / self.time_constant).exp();
         let ff = Clamped {
             value: now.value + (next.value - now.value) / beta,

@@ -41,6 +41,19 @@ pub struct PlanStep {
     pub motor_limit: Option<f64>,
 }
 
+impl PlanStep {
+    /// The arm's deviation `x - state` from this step, the PAM's part 0 where both the
+    /// measured and the planned torque pull nothing (`x[2] <= 0`, `state[2] < 0`): a slack
+    /// wire's load cell does not say how far the muscle has filled.
+    pub fn deviation(&self, x: &State) -> State {
+        let mut d = x - self.state;
+        if x[2] <= 0.0 && self.state[2] < 0.0 {
+            d[2] = 0.0;
+        }
+        d
+    }
+}
+
 impl PlannedTrajectory {
     /// Number of steps N.
     pub fn len(&self) -> usize {

@@ -23,10 +23,11 @@ pub type State = nalgebra::SVector<f64, 3>;
 pub type Control = nalgebra::SVector<f64, 2>;
 
 /// The planner state of an arm measured at `theta`, `theta_dot` with PAM torque `pam_torque`
-/// at pressure `pressure`: `tau_p` is the delivered torque, or, while the muscle is too empty
-/// for its wire to pull, the negative torque its pressure stands for
-/// ([`PamMap::lag_torque`]), so that a plan from it waits, as the arm does, while the valve
-/// fills the muscle.
+/// at pressure `pressure`: `tau_p` is the torque the pressure stands for
+/// ([`PamMap::lag_torque`]) where that is negative (the muscle too empty for its wire to
+/// pull, so a plan from it waits, as the arm does, while the valve fills it), and the
+/// delivered torque otherwise. Chosen by the pressure, so that a slack wire's load-cell
+/// noise does not move it; a non-finite pressure gives the delivered torque.
 pub fn measured_state(
     model: &ModelParams,
     theta: f64,
@@ -34,10 +35,7 @@ pub fn measured_state(
     pam_torque: f64,
     pressure: f64,
 ) -> State {
-    let tau_p = if pam_torque > 0.0 {
-        pam_torque
-    } else {
-        PamMap::new(&model.pam).lag_torque(pressure, theta).min(0.0)
-    };
+    let lag = PamMap::new(&model.pam).lag_torque(pressure, theta);
+    let tau_p = if lag < 0.0 { lag } else { pam_torque.max(0.0) };
     State::new(theta, theta_dot, tau_p)
 }

@@ -243,15 +243,38 @@ impl PamMap {
     /// pressure at which its wire tightens has a negative state. The valve lags the
     /// pressure, and at a fixed contraction eq. (2) is affine in it, so this torque lags
     /// its target with the valve's time constant exactly: a plan started from it waits,
-    /// as the arm does, while the muscle fills to where it pulls (docs/model.md §6). Where
-    /// the wire is taut it is the delivered torque (at the unloaded contraction: the
-    /// tendon's stretch is left out).
+    /// as the arm does, while the muscle fills to where it pulls (docs/model.md §4). Where
+    /// the wire is taut it is the delivered torque at the unloaded contraction (the
+    /// tendon's stretch left out). The contraction is clamped to the fitted range without
+    /// a [`ClampFlags`] record; a non-finite input gives 0.
     pub fn lag_torque(&self, pressure: f64, theta: f64) -> f64 {
         if !pressure.is_finite() || !theta.is_finite() {
             return 0.0;
         }
         let (alpha, _) = self.clamp_alpha(self.contraction(theta));
         self.p.pulley_radius * self.force_unclamped(pressure, alpha)
+    }
+
+    /// The pressure command for a planned torque state `torque` at joint angle `theta`,
+    /// clamped to the regulator range: [`Self::pressure_for_torque`] for `torque >= 0`,
+    /// and below 0 the inverse of [`Self::lag_torque`] (the pressure of a muscle that is
+    /// still filling), so that a plan's fill is commanded as planned. The two meet at 0.
+    pub fn lag_pressure(&self, torque: f64, theta: f64) -> Clamped<f64> {
+        if torque.is_nan() || torque >= 0.0 || !theta.is_finite() {
+            return self.pressure_for_torque(torque, theta);
+        }
+        let (alpha, mut flags) = self.clamp_alpha(self.contraction(theta));
+        let p = self.pressure_unclamped(torque / self.p.pulley_radius, alpha);
+        let value = if p < self.p.regulator_min {
+            flags.pressure_low = true;
+            self.p.regulator_min
+        } else if p > self.p.regulator_max {
+            flags.pressure_high = true;
+            self.p.regulator_max
+        } else {
+            p
+        };
+        Clamped { value, flags }
     }
 
     /// The PAM torque `r F` at pressure and joint angle (before the torque limit of eq. 11).
@@ -336,6 +359,29 @@ mod tests {
                 ahead > 1.0,
                 "from 0 the lag runs ahead by {ahead} N m at {theta}"
             );
+        }
+    }
+
+    /// `lag_pressure` inverts `lag_torque` on both sides of the pressure at which the wire
+    /// tightens (above it, for the inextensible wire), and the two branches meet there.
+    #[test]
+    fn lag_pressure_inverts_lag_torque() {
+        for m in maps() {
+            for theta in [0.0, 0.4, 0.9] {
+                for pressure in [0.02, 0.08, 0.15, 0.3, 0.5] {
+                    let tau = m.lag_torque(pressure, theta);
+                    if tau < 0.0 || m.params().tendon_stiffness.is_none() {
+                        let back = m.lag_pressure(tau, theta);
+                        assert!(
+                            (back.value - pressure).abs() < 1e-9,
+                            "{back:?} for {pressure} at {theta} ({tau} N m)"
+                        );
+                    }
+                }
+                let below = m.lag_pressure(-1e-9, theta).value;
+                let at = m.lag_pressure(0.0, theta).value;
+                assert!((below - at).abs() < 1e-6, "{below} vs {at} at {theta}");
+            }
         }
     }
 

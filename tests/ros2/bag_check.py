@@ -85,7 +85,12 @@ def main():
         return next((t for t in takeovers if t > t0 + 1e-6), math.inf)
     def is_release(p):
         return len(p.t) == 1 and not any(p.feedback_gains)
-    ends = [p for p in plans if p.tracking_start == 0 and p.tracking_end == 0]
+    # The first publication of each plan id: an MPC's later policies of the same plan (whose
+    # phases are relative to their own window) are not plans of their own.
+    firsts = {}
+    for p in plans:
+        firsts.setdefault(p.plan_id, p)
+    ends = [p for p in firsts.values() if p.tracking_start == 0 and p.tracking_end == 0]
     releases = [p for p in ends if is_release(p)]
     ends = [p for p in ends if not is_release(p)]
     why, details = [], [f"{len(releases)} release(s) not judged"] if releases else []

@@ -167,7 +167,8 @@ impl BagReader {
         if let Some(meta) = &self.metadata {
             let expected = meta.rosbag2_bagfile_information.message_count;
             if n < expected {
-                // Name the files that stop early: the bag directory alone does not say which.
+                // Name what each file's reader found amiss (a file that stops early, one never
+                // closed): the bag directory alone does not say which file is short.
                 let cut = if self.damage.is_empty() {
                     String::new()
                 } else {

@@ -130,7 +130,7 @@ pub(super) struct ArmState {
     pub theta_dot: f64,
     /// The PAM torque the bridge measured last (`PamState.torque`) [N m].
     pub pam_torque: f64,
-    /// The PAM pressure with it (`PamState.pressure`) [MPa].
+    /// The PAM pressure with it (`PamState.pressure`) [MPa]; NaN when none was seen.
     pub pam_pressure: f64,
     pub received: Instant,
 }
@@ -144,6 +144,22 @@ impl ArmState {
             self.theta_dot,
             self.pam_torque,
             self.pam_pressure,
+        )
+    }
+
+    /// Where the arm, moving with no plan in force, will be at `t`, and `t`
+    /// ([`pe_hybrid::stopping::free_state_at`]).
+    pub fn free_at(&self, model: &ModelParams, t: f64) -> (State, f64) {
+        let m = (
+            self.theta,
+            self.theta_dot,
+            self.pam_torque,
+            self.pam_pressure,
+        );
+        let t = t.max(self.stamp);
+        (
+            pe_hybrid::stopping::free_state_at(model, m, self.stamp, t),
+            t,
         )
     }
 }

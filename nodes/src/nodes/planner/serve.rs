@@ -122,11 +122,15 @@ async fn solve_stop(
     let base = preset
         .to_spec(&Overrides::default())
         .map_err(|e| e.to_string())?;
-    let measured = arm.state(&params.model);
+    let measured = if sent.is_empty() {
+        arm.free_at(&params.model, t_s)
+    } else {
+        (arm.state(&params.model), arm.stamp)
+    };
     let Some(spec) = stop_task(
         &sent.iter().map(|r| (&r.plan, r.swing)).collect::<Vec<_>>(),
         t_s,
-        (measured, arm.stamp),
+        measured,
         &pe_hybrid::model::HybridDynamics::new(&params.model),
         base.weights,
         base.motor_limit,
@@ -195,8 +199,8 @@ struct Planner {
     server: Arc<Server>,
     next_id: u64,
     arm: Option<ArmState>,
-    /// The latest `PamState`: (torque, pressure).
-    last_pam: (f64, f64),
+    /// The latest `PamState`: (torque, pressure); `None` before the first.
+    last_pam: Option<(f64, f64)>,
     mismatch: Option<String>,
     suite_seen: bool,
     /// The executed plans sent that may still be in force, in the order sent (a new one
@@ -278,6 +282,9 @@ impl Planner {
     fn state_at(&self, t_s: f64) -> Option<State> {
         let a = self.arm?;
         let model = self.rn.params().model;
+        if self.sent.is_empty() {
+            return Some(a.free_at(&model, t_s).0);
+        }
         let plans: Vec<&PlannedTrajectory> = self.sent.iter().map(|r| &r.plan).collect();
         Some(predicted_state(
             &plans,
@@ -946,7 +953,7 @@ pub async fn run() -> Result<(), NodeError> {
         server: Arc::new(AsyncActionServer::new(action)),
         next_id,
         arm: None,
-        last_pam: (0.0, 0.0),
+        last_pam: None,
         mismatch: None,
         suite_seen: false,
         sent: Vec::new(),
@@ -984,8 +991,8 @@ pub async fn run() -> Result<(), NodeError> {
                 None => mpc_rx = None,
             },
             Some(Ok((m, _))) = pam.next() => {
-                if m.torque.is_finite() && m.pressure.is_finite() {
-                    p.last_pam = (m.torque, m.pressure);
+                if m.torque.is_finite() {
+                    p.last_pam = Some((m.torque, m.pressure));
                     if let Some((_, e)) = p.goal.as_mut() {
                         e.pam(to_seconds(&m.header.stamp), m.torque);
                     }
@@ -1038,8 +1045,9 @@ pub async fn run() -> Result<(), NodeError> {
                         stamp: to_seconds(&m.header.stamp),
                         theta: m.position[0],
                         theta_dot: m.velocity[0],
-                        pam_torque: p.last_pam.0,
-                        pam_pressure: p.last_pam.1,
+                        pam_torque: p.last_pam.map_or(0.0, |(t, _)| t),
+                        // Unknown: the delivered torque decides (`measured_state`).
+                        pam_pressure: p.last_pam.map_or(f64::NAN, |(_, pressure)| pressure),
                         received: Instant::now(),
                     };
                     p.arm = Some(a);
