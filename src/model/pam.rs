@@ -171,6 +171,20 @@ impl PamMap {
                 / (fu - fl)
     }
 
+    /// `p` clamped to the regulator range, recorded in `flags`.
+    fn within_regulator(&self, p: f64, mut flags: ClampFlags) -> Clamped<f64> {
+        let value = if p < self.p.regulator_min {
+            flags.pressure_low = true;
+            self.p.regulator_min
+        } else if p > self.p.regulator_max {
+            flags.pressure_high = true;
+            self.p.regulator_max
+        } else {
+            p
+        };
+        Clamped { value, flags }
+    }
+
     /// Eq. (6) at a given real contraction, clamped to the regulator range.
     pub fn pressure(&self, force: f64, alpha_star: f64) -> Clamped<f64> {
         if !force.is_finite() || !alpha_star.is_finite() {
@@ -192,16 +206,7 @@ impl PamMap {
         let (alpha, af) = self.clamp_alpha(alpha_star);
         flags = flags.merge(af);
         let p = self.pressure_unclamped(force, alpha);
-        let value = if p < self.p.regulator_min {
-            flags.pressure_low = true;
-            self.p.regulator_min
-        } else if p > self.p.regulator_max {
-            flags.pressure_high = true;
-            self.p.regulator_max
-        } else {
-            p
-        };
-        Clamped { value, flags }
+        self.within_regulator(p, flags)
     }
 
     /// The pressure command for a desired PAM torque at joint angle `theta`: F = tau / r,
@@ -263,18 +268,9 @@ impl PamMap {
         if torque.is_nan() || torque >= 0.0 || !theta.is_finite() {
             return self.pressure_for_torque(torque, theta);
         }
-        let (alpha, mut flags) = self.clamp_alpha(self.contraction(theta));
+        let (alpha, flags) = self.clamp_alpha(self.contraction(theta));
         let p = self.pressure_unclamped(torque / self.p.pulley_radius, alpha);
-        let value = if p < self.p.regulator_min {
-            flags.pressure_low = true;
-            self.p.regulator_min
-        } else if p > self.p.regulator_max {
-            flags.pressure_high = true;
-            self.p.regulator_max
-        } else {
-            p
-        };
-        Clamped { value, flags }
+        self.within_regulator(p, flags)
     }
 
     /// The PAM torque `r F` at pressure and joint angle (before the torque limit of eq. 11).
