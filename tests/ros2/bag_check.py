@@ -71,25 +71,20 @@ def main():
         why.append(f"rotation off the joint angle by {worst} rad")
     report("bag_tf", "; ".join(why[:3]), f"{len(tf)} messages, {matched} matched to a joint state, worst {worst:.2e} rad")
 
-    # Each plan is in force from its start until it ends or the next plan starts (an MPC
-    # re-publishes its plan under the same id: that is one plan). A release (one step, no
-    # gains: the controllers drop what they follow because the bridge stopped applying
-    # commands) moves nothing, so it is not judged.
-    plans = [p for p in msgs["/pe_arm/planner/trajectory"] if stamp(p.header) > 0]
-    starts = sorted({(stamp(p.header), p.plan_id) for p in plans})
-    first = {}
-    for t, i in starts:
-        first.setdefault(i, t)
-    takeovers = sorted(first.values())
+    # Each plan is in force from its start until it ends or the next plan starts. A plan is
+    # its first publication: an MPC's later policies of it, under the same id, have phases
+    # relative to their own window. A release (one step, no gains: the controllers drop what
+    # they follow because the bridge stopped applying commands) moves nothing, so it is not
+    # judged.
+    firsts = {}
+    for p in msgs["/pe_arm/planner/trajectory"]:
+        if stamp(p.header) > 0:
+            firsts.setdefault(p.plan_id, p)
+    takeovers = sorted(stamp(p.header) for p in firsts.values())
     def superseded_at(t0):
         return next((t for t in takeovers if t > t0 + 1e-6), math.inf)
     def is_release(p):
         return len(p.t) == 1 and not any(p.feedback_gains)
-    # The first publication of each plan id: an MPC's later policies of the same plan (whose
-    # phases are relative to their own window) are not plans of their own.
-    firsts = {}
-    for p in plans:
-        firsts.setdefault(p.plan_id, p)
     ends = [p for p in firsts.values() if p.tracking_start == 0 and p.tracking_end == 0]
     releases = [p for p in ends if is_release(p)]
     ends = [p for p in ends if not is_release(p)]

@@ -180,6 +180,8 @@ struct MpcRun {
     stats: CycleStats,
     /// The execution's reference, k = 0..=N.
     reference: Vec<(f64, f64)>,
+    /// The model it plans with: what the joint states sent to it are read with.
+    model: pe_hybrid::model::ModelParams,
 }
 
 /// The next output of the MPC threads, or never without one.
@@ -401,6 +403,7 @@ impl Planner {
                 thread,
                 stats: CycleStats::default(),
                 reference: p.reference.clone(),
+                model: params.model,
             });
             self.new_mpc = Some(outputs);
         }
@@ -1053,7 +1056,7 @@ pub async fn run() -> Result<(), NodeError> {
                     p.arm = Some(a);
                     p.rest.push(a.stamp, a.theta);
                     if let Some(m) = &p.mpc {
-                        m.thread.send(a.stamp, a.state(&p.rn.params().model));
+                        m.thread.send(a.stamp, a.state(&m.model));
                     }
                     if let Some((_, e)) = p.goal.as_mut() {
                         e.joint_state(a.stamp, a.theta, a.theta_dot);
