@@ -662,12 +662,11 @@ fn set_parameters(domain: u16, node: &str, values: &[(&str, f64)]) -> Vec<(bool,
     use ros2_client::parameters::raw;
     use ros2_client::rcl_interfaces::*;
     use ros2_client::ServiceTypeName;
-    std::env::set_var("ROS_DOMAIN_ID", domain.to_string());
-    std::env::set_var("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
     let rt = tokio::runtime::Runtime::new().unwrap();
     rt.block_on(async {
+        let env = common::loopback_env(domain, None);
         let mut rn =
-            RosNode::<NoParams>::start_with("param_client", "/", &RosArgs::default()).unwrap();
+            RosNode::<NoParams>::start_in("param_client", "/", &RosArgs::default(), env).unwrap();
         let set = rn
             .client::<SetParametersRequest, SetParametersResponse>(
                 &format!("{node}/set_parameters"),

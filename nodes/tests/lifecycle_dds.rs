@@ -133,10 +133,11 @@ where
     }
 }
 
-async fn exercise() {
+async fn exercise(env: &pe_hybrid_nodes::ros::env::RosEnv) {
     // The managed node.
     let mut node =
-        RosNode::<NoParams>::start_with("lc_node", "/pe_test", &RosArgs::default()).unwrap();
+        RosNode::<NoParams>::start_in("lc_node", "/pe_test", &RosArgs::default(), env.clone())
+            .unwrap();
     let lc = LifecycleServer::new(&mut node).unwrap();
     node.spin().unwrap();
     let (fault_tx, fault_rx) = mpsc::channel(4);
@@ -144,7 +145,8 @@ async fn exercise() {
 
     // The client.
     let mut rn =
-        RosNode::<NoParams>::start_with("lc_client", "/pe_test", &RosArgs::default()).unwrap();
+        RosNode::<NoParams>::start_in("lc_client", "/pe_test", &RosArgs::default(), env.clone())
+            .unwrap();
     let base = "/pe_test/lc_node";
     let change = rn
         .client::<ChangeStateRequest, ChangeStateResponse>(
@@ -362,20 +364,28 @@ async fn exercise() {
     managed.abort();
 }
 
+/// The participants of the test on `domain`, loopback only, with `rmw`'s service mapping.
+fn env(domain: u16, rmw: &str) -> pe_hybrid_nodes::ros::env::RosEnv {
+    pe_hybrid_nodes::ros::env::RosEnv::from_lookup(|k| match k {
+        "ROS_DOMAIN_ID" => Some(domain.to_string()),
+        "ROS_AUTOMATIC_DISCOVERY_RANGE" => Some("LOCALHOST".into()),
+        "RMW_IMPLEMENTATION" => Some(rmw.to_string()),
+        _ => None,
+    })
+    .expect("a valid test environment")
+}
+
 #[test]
 #[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
 fn every_lifecycle_service_and_event_over_both_service_mappings() {
     for (domain, rmw) in [(37, "rmw_fastrtps_cpp"), (38, "rmw_cyclonedds_cpp")] {
-        std::env::set_var("ROS_DOMAIN_ID", domain.to_string());
-        std::env::set_var("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
-        std::env::set_var("RMW_IMPLEMENTATION", rmw);
         // One thread, as the nodes run: the query task, the node's loop and the client
         // share it.
         let rt = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()
             .unwrap();
-        rt.block_on(exercise());
+        rt.block_on(exercise(&env(domain, rmw)));
         eprintln!("{rmw}: ok");
     }
 }

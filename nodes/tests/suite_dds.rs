@@ -302,11 +302,9 @@ fn nan_and_out_of_range_inputs_are_rejected_with_a_diagnostic_never_applied() {
     use pe_hybrid_nodes::ros::{args::RosArgs, qos, RosNode};
     let _suite = Suite::start(35, false, &["plant_bridge", "pam_converter"]);
     // This test's own participant, on the same domain and on loopback only.
-    std::env::set_var("ROS_DOMAIN_ID", "35");
-    std::env::set_var("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
     let rt = tokio::runtime::Runtime::new().unwrap();
     rt.block_on(async {
-        let mut rn = RosNode::<NoParams>::start_with("bad_input", "/pe_arm", &RosArgs::default()).unwrap();
+        let mut rn = RosNode::<NoParams>::start_in("bad_input", "/pe_arm", &RosArgs::default(), common::loopback_env(35, None)).unwrap();
         let pcmd = rn.publisher::<PressureCommand>("pam/pressure_command", qos::reliable(10)).unwrap();
         let mcmd = rn.publisher::<MotorCommand>("motor/torque_command", qos::reliable(10)).unwrap();
         let js = rn.publisher::<JointState>("/pe_arm/bad/joint_states", qos::reliable(10)).unwrap();
@@ -363,12 +361,15 @@ fn parameters_set_at_run_time_obey_the_same_rules() {
     use ros2_client::rcl_interfaces::*;
     use ros2_client::ServiceTypeName;
     let _suite = Suite::start(36, false, &["pam_converter"]);
-    std::env::set_var("ROS_DOMAIN_ID", "36");
-    std::env::set_var("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
     let rt = tokio::runtime::Runtime::new().unwrap();
     rt.block_on(async {
-        let mut rn =
-            RosNode::<NoParams>::start_with("param_client", "/", &RosArgs::default()).unwrap();
+        let mut rn = RosNode::<NoParams>::start_in(
+            "param_client",
+            "/",
+            &RosArgs::default(),
+            common::loopback_env(36, None),
+        )
+        .unwrap();
         // Parameter services follow RMW_IMPLEMENTATION, as this client does (unset: Enhanced).
         let set = rn
             .client::<SetParametersRequest, SetParametersResponse>(

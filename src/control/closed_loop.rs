@@ -2,12 +2,11 @@
 //! stabilizer following a plan, step for step as the nodes do in lockstep. For tests and for
 //! tuning the controllers.
 
-use super::{
-    MotorController, MotorSettings, PamController, PamPiGains, PlanFollower, PlannedTrajectory,
-    Switch,
-};
+use super::laws::{MotorLaw, PamLaw};
+use super::step::{Arrival, ControllerStep, Sample};
+use super::{MotorSettings, PamPiGains, PlannedTrajectory};
 use crate::lqr::LqrError;
-use crate::model::{HybridDynamics, ModelParams, State};
+use crate::model::ModelParams;
 use crate::plant::{Command, Measurement, Plant, PlantError};
 
 /// One step of a closed-loop run.
@@ -60,7 +59,7 @@ pub fn run_plans<P: Plant>(
     for _ in 0..steps {
         let m = plant.read()?;
         while offered < plans.len() && plans[offered].0 <= m.time {
-            ctl.follower.offer(plans[offered].1.clone());
+            ctl.offer(plans[offered].1.clone());
             offered += 1;
         }
         let sample = ctl.step(plant, &m)?;
@@ -107,14 +106,14 @@ pub fn run_mpc<P: Plant>(
 ) -> Result<(Vec<LoopSample>, MpcRunStats), ClosedLoopError> {
     let dt = model.dt;
     let mut ctl = Controllers::new(model, pi, motor)?;
-    ctl.follower.offer(plan);
+    ctl.offer(plan);
     let mut stats = MpcRunStats::default();
     let mut out = Vec::with_capacity(steps);
     let mut pending: Option<PlannedTrajectory> = None;
     for j in 0..steps {
         let m = plant.read()?;
         if let Some(p) = pending.take() {
-            ctl.follower.offer(p);
+            ctl.offer(p);
         }
         let first = j == 0;
         if first || !mpc.finished(m.time) {
@@ -134,7 +133,7 @@ pub fn run_mpc<P: Plant>(
                     stats.iterations.push(c.iterations);
                     // The first policy is there before the first command (it is the plan).
                     if first {
-                        ctl.follower.offer(c.policy);
+                        ctl.offer(c.policy);
                     } else {
                         pending = Some(c.policy);
                     }
@@ -154,15 +153,13 @@ pub fn run_mpc<P: Plant>(
     Ok((out, stats))
 }
 
-/// The PAM converter and the motor stabilizer behind one plan follower: one control step,
-/// as the nodes take it, for a caller that puts something between the command and the plant
-/// (the safety layer, a fault).
+/// The PAM converter and the motor stabilizer, each with its own plan handling as in its
+/// node ([`ControllerStep`]), fed the same plans: one control step as the nodes take it, for
+/// a caller that puts something between the command and the plant (the safety layer, a
+/// fault).
 pub struct Controllers {
-    dt: f64,
-    beta: f64,
-    pam: PamController,
-    motor: MotorController,
-    follower: PlanFollower,
+    pam: ControllerStep<PamLaw>,
+    motor: ControllerStep<MotorLaw>,
     /// The id of the plan that gave this step's step, if any.
     following: Option<u64>,
 }
@@ -174,23 +171,22 @@ impl Controllers {
         motor: MotorSettings,
     ) -> Result<Self, LqrError> {
         Ok(Self {
-            dt: model.dt,
-            beta: HybridDynamics::new(model).beta(),
-            pam: PamController::new(model, pi),
-            motor: MotorController::new(model, motor)?,
-            follower: PlanFollower::new(),
+            pam: ControllerStep::new(PamLaw::new(model, pi)),
+            motor: ControllerStep::new(MotorLaw::new(model, motor)?),
             following: None,
         })
     }
 
-    /// A plan (or a policy), taking over at its start ([`PlanFollower::offer`]).
-    pub fn offer(&mut self, plan: PlannedTrajectory) {
-        self.follower.offer(plan);
+    /// A plan (or a policy) as it arrives on the trajectory topic, to both controllers
+    /// ([`ControllerStep::receive`]).
+    pub fn offer(&mut self, plan: PlannedTrajectory) -> Arrival {
+        self.pam.receive(plan.clone());
+        self.motor.receive(plan)
     }
 
     /// The plan being followed, if any.
     pub fn current(&self) -> Option<&PlannedTrajectory> {
-        self.follower.current()
+        self.motor.current()
     }
 
     /// One control step at measurement `m`, written to `plant`.
@@ -212,34 +208,26 @@ impl Controllers {
         })
     }
 
-    /// The commands of one control step at measurement `m`: the PI loop restarts when a plan
-    /// of another id takes over or the plan ends (a policy of the same plan continues it).
+    /// The commands of one control step at measurement `m`, the load cell's reading
+    /// included.
     pub fn command(&mut self, m: &Measurement) -> Command {
-        match self.follower.advance(m.time) {
-            Switch::None | Switch::Continued(_) => {}
-            Switch::To(_) | Switch::Finished(_) => self.pam.reset(),
-        }
-        let step = self.follower.current().and_then(|p| p.step_at(m.time));
-        self.following = step
-            .as_ref()
-            .and(self.follower.current().map(|p| p.plan_id));
-        let (pam, mot, dt) = (&mut self.pam, &mut self.motor, self.dt);
-        let pressure = match &step {
-            Some(s) => {
-                let demand = PlannedTrajectory::pam_demand(s, self.beta);
-                pam.next(&demand, m.theta, m.pam_torque, dt).pressure
-            }
-            None => pam.safe().pressure,
-        };
-        let torque = mot
-            .next(
-                &State::new(m.theta, m.theta_dot, m.pam_torque),
-                step.as_ref(),
-            )
-            .torque;
+        self.command_at(&Sample {
+            t: m.time,
+            theta: m.theta,
+            theta_dot: m.theta_dot,
+            pam_torque: Some(m.pam_torque),
+        })
+    }
+
+    /// The commands of one control step at `sample` (its load-cell reading may be missing,
+    /// as a node's may).
+    pub fn command_at(&mut self, sample: &Sample) -> Command {
+        let (pam, _) = self.pam.step(sample);
+        let (motor, _) = self.motor.step(sample);
+        self.following = motor.plan_id;
         Command {
-            pressure,
-            motor_torque: torque,
+            pressure: pam.pressure,
+            motor_torque: motor.output.torque,
         }
     }
 }
@@ -258,7 +246,7 @@ pub enum ClosedLoopError {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::model::Control;
+    use crate::model::{Control, State};
     use crate::plant::{SimConfig, SimPlant};
     use nalgebra::Matrix2x3;
 
@@ -281,7 +269,7 @@ mod tests {
         let mut plant = SimPlant::new(&model, &SimConfig::default());
         let mut ctl =
             Controllers::new(&model, PamPiGains::default(), MotorSettings::default()).unwrap();
-        ctl.follower.offer(holding(1, 0.0));
+        ctl.offer(holding(1, 0.0));
         let mut run = |ctl: &mut Controllers, steps: usize| {
             for _ in 0..steps {
                 let m = plant.read().unwrap();
@@ -290,33 +278,33 @@ mod tests {
             }
         };
         run(&mut ctl, 20);
-        let before = ctl.pam.integral();
+        let before = ctl.pam.law().controller().integral();
         assert!(before.abs() > 1e-3, "no integral built up: {before}");
         // The next policy of plan 1 takes over at 0.1 s: the integral goes on.
-        ctl.follower.offer(holding(1, 0.1));
+        ctl.offer(holding(1, 0.1));
         run(&mut ctl, 6);
         assert_eq!(
             ctl.following,
             Some(1),
             "{:?}",
-            ctl.follower.current().map(|p| (p.plan_id, p.start))
+            ctl.current().map(|p| (p.plan_id, p.start))
         );
-        let carried = ctl.pam.integral();
+        let carried = ctl.pam.law().controller().integral();
         assert!(
             carried.abs() > before.abs() * 0.5,
             "{carried} after {before}"
         );
         // Another plan restarts it at its takeover (the read at 0.2 s, step 50).
-        ctl.follower.offer(holding(2, 0.2));
+        ctl.offer(holding(2, 0.2));
         run(&mut ctl, 24);
-        let carried = ctl.pam.integral();
+        let carried = ctl.pam.law().controller().integral();
         assert_eq!(ctl.following, Some(1));
         run(&mut ctl, 1);
         assert_eq!(ctl.following, Some(2));
         assert!(
-            ctl.pam.integral().abs() < carried.abs() * 0.2,
+            ctl.pam.law().controller().integral().abs() < carried.abs() * 0.2,
             "{}",
-            ctl.pam.integral()
+            ctl.pam.law().controller().integral()
         );
     }
 }

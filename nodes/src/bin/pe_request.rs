@@ -154,11 +154,18 @@ async fn call_plan(
             .async_send_request(req.clone())
             .await
             .map_err(|e| NodeError::Runtime(format!("send request: {e:?}")))?;
-        match tokio::time::timeout(Duration::from_secs(3), client.async_receive_response(id)).await
-        {
+        // A plan to execute is asked for once: the planner solves it off its loop, and a
+        // second request meanwhile would be refused as busy. One that is not executed is
+        // asked again every 3 s until the deadline, in case the reply was lost to discovery.
+        let wait = if req.execute {
+            deadline.saturating_duration_since(tokio::time::Instant::now())
+        } else {
+            Duration::from_secs(3)
+        };
+        match tokio::time::timeout(wait, client.async_receive_response(id)).await {
             Ok(Ok(r)) => return Ok(r),
             Ok(Err(e)) => return Err(NodeError::Runtime(format!("reply: {e:?}"))),
-            Err(_) if tokio::time::Instant::now() < deadline => continue,
+            Err(_) if !req.execute && tokio::time::Instant::now() < deadline => continue,
             Err(_) => {
                 return Err(NodeError::Runtime(
                     "timed out waiting for the planner's reply".into(),

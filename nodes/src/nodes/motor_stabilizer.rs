@@ -2,14 +2,14 @@
 //! plan; near the upright an LQR takes over (and holds the arm up once a swing-up ends);
 //! clamped to the motor limit; zero torque with no plan.
 
-use super::control_loop::{self, ArmSample, ControlLaw, ControllerParams};
+use super::control_loop::{self, ControlLaw, ControllerParams};
 use super::NodeError;
 use crate::ros::params::NodeParams;
 use crate::ros::RosNode;
 use crate::topics;
-use pe_hybrid::control::{MotorController, MotorMode, MotorSettings, PlannedTrajectory};
+use pe_hybrid::control::laws::{self, MotorLaw};
+use pe_hybrid::control::{MotorMode, MotorSettings, PlannedTrajectory, Sample};
 use pe_hybrid::model::ModelParams;
-use pe_hybrid::State;
 use pe_hybrid_msgs::{DiagnosticStatus, Header, JointTrajectoryControllerState, MotorCommand};
 use serde::{Deserialize, Serialize};
 
@@ -21,6 +21,8 @@ pub struct MotorStabilizerParams {
     pub period: f64,
     /// Joint states missing this many periods: safe command.
     pub stale_periods: u32,
+    /// The joint driven, as the joint states name it (the plant bridge's `joint_name`).
+    pub joint_name: String,
     pub motor: MotorSettings,
     pub model: ModelParams,
 }
@@ -30,6 +32,7 @@ impl Default for MotorStabilizerParams {
         Self {
             period: 0.004,
             stale_periods: 3,
+            joint_name: crate::topics::JOINT.into(),
             motor: MotorSettings::default(),
             model: ModelParams::default(),
         }
@@ -39,6 +42,7 @@ impl Default for MotorStabilizerParams {
 impl NodeParams for MotorStabilizerParams {
     fn validate(&self) -> Result<(), String> {
         control_loop::validate_timing(self.period, self.stale_periods, self.model.dt)?;
+        control_loop::validate_joint_name(&self.joint_name)?;
         let m = &self.motor;
         if !(m.motor_limit.is_finite() && m.motor_limit >= 0.0) {
             return Err(format!(
@@ -76,6 +80,9 @@ impl ControllerParams for MotorStabilizerParams {
     fn suite(&self) -> pe_hybrid::suite::SuiteBlock {
         pe_hybrid::suite::SuiteBlock::new(&self.model, Some(self.motor.motor_limit))
     }
+    fn joint_name(&self) -> &str {
+        &self.joint_name
+    }
 }
 
 /// The stabilizer's status of one step.
@@ -97,10 +104,6 @@ impl std::fmt::Display for MotorStatus {
     }
 }
 
-struct MotorLaw {
-    controller: MotorController,
-}
-
 fn mode_code(m: MotorMode) -> u8 {
     match m {
         MotorMode::Safe => MotorCommand::MODE_SAFE,
@@ -109,10 +112,44 @@ fn mode_code(m: MotorMode) -> u8 {
     }
 }
 
-impl ControlLaw for MotorLaw {
+/// The stabilizer node's law: [`MotorLaw`] with its messages.
+pub struct MotorNode;
+
+impl ControlLaw for MotorNode {
+    type Core = MotorLaw;
     type Msg = MotorCommand;
     type Params = MotorStabilizerParams;
     type Status = MotorStatus;
+
+    fn core(p: &MotorStabilizerParams) -> Result<MotorLaw, String> {
+        MotorLaw::new(&p.model, p.motor).map_err(|e| e.to_string())
+    }
+
+    fn reconfigure(core: &mut MotorLaw, p: &MotorStabilizerParams) -> Result<(), String> {
+        core.set_settings(&p.model, p.motor)
+            .map_err(|e| e.to_string())
+    }
+
+    fn message(header: Header, out: &laws::MotorCommand) -> MotorCommand {
+        let o = &out.output;
+        MotorCommand {
+            header,
+            plan_id: out.plan_id.unwrap_or(0),
+            torque: o.torque,
+            feedforward: o.feedforward,
+            feedback: o.feedback,
+            mode: mode_code(o.mode),
+            saturated: o.saturated,
+        }
+    }
+
+    fn status(out: &laws::MotorCommand) -> MotorStatus {
+        MotorStatus {
+            mode: out.output.mode,
+            plan_id: out.plan_id.unwrap_or(0),
+            saturated: out.output.saturated,
+        }
+    }
 
     fn level(s: &MotorStatus) -> u8 {
         if s.saturated {
@@ -130,50 +167,10 @@ impl ControlLaw for MotorLaw {
         ]
     }
 
-    fn reconfigure(&mut self, p: &MotorStabilizerParams) -> Result<(), String> {
-        self.controller
-            .set_settings(&p.model, p.motor)
-            .map_err(|e| e.to_string())
-    }
-
-    fn new_plan(&mut self, _plan: &PlannedTrajectory) {}
-
-    fn command(
-        &mut self,
-        header: Header,
-        s: &ArmSample,
-        plan: Option<&PlannedTrajectory>,
-    ) -> (MotorCommand, MotorStatus) {
-        let step = plan.and_then(|p| p.step_at(s.t).map(|st| (p.plan_id, st)));
-        let plan_id = step.map_or(0, |(id, _)| id);
-        // Without this step's load-cell reading, the PAM torque deviation counts as zero.
-        let tau_p = s
-            .pam_torque
-            .unwrap_or_else(|| step.map_or(0.0, |(_, st)| st.state[2]));
-        let x = State::new(s.theta, s.theta_dot, tau_p);
-        let out = self.controller.next(&x, step.as_ref().map(|(_, st)| st));
-        let msg = MotorCommand {
-            header,
-            plan_id,
-            torque: out.torque,
-            feedforward: out.feedforward,
-            feedback: out.feedback,
-            mode: mode_code(out.mode),
-            saturated: out.saturated,
-        };
-        let status = MotorStatus {
-            mode: out.mode,
-            plan_id,
-            saturated: out.saturated,
-        };
-        (msg, status)
-    }
-
     const CONTROLLER_STATE: bool = true;
 
     fn controller_state(
-        &self,
-        s: &ArmSample,
+        s: &Sample,
         plan: Option<&PlannedTrajectory>,
         cmd: &MotorCommand,
     ) -> Option<JointTrajectoryControllerState> {
@@ -187,28 +184,10 @@ impl ControlLaw for MotorLaw {
             cmd.torque,
         ))
     }
-
-    fn safe(&mut self, header: Header) -> MotorCommand {
-        let out = self.controller.safe_while_blind();
-        MotorCommand {
-            header,
-            plan_id: 0,
-            torque: out.torque,
-            feedforward: 0.0,
-            feedback: 0.0,
-            mode: MotorCommand::MODE_SAFE,
-            saturated: false,
-        }
-    }
 }
 
 pub async fn run() -> Result<(), NodeError> {
     let rn = RosNode::<MotorStabilizerParams>::start("motor_stabilizer", "/pe_arm")
         .map_err(NodeError::Config)?;
-    control_loop::run(rn, topics::MOTOR_COMMAND, |p: &MotorStabilizerParams| {
-        Ok(MotorLaw {
-            controller: MotorController::new(&p.model, p.motor).map_err(|e| e.to_string())?,
-        })
-    })
-    .await
+    control_loop::run::<MotorNode>(rn, topics::MOTOR_COMMAND).await
 }

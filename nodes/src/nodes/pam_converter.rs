@@ -2,14 +2,15 @@
 //! torque (docs/model.md §3, eq. 6 at the measured angle, laxity and tendon spring included) plus a
 //! PI loop on the load cell's torque, clamped to the regulator range; vented with no plan.
 
-use super::control_loop::{self, ArmSample, ControlLaw, ControllerParams};
+use super::control_loop::{self, ControlLaw, ControllerParams};
 use super::NodeError;
 use crate::ros::params::NodeParams;
 use crate::ros::RosNode;
 use crate::topics;
-use pe_hybrid::control::{PamController, PamPiGains, PlannedTrajectory};
+use pe_hybrid::control::laws::{PamCommand, PamLaw};
+use pe_hybrid::control::PamPiGains;
 use pe_hybrid::model::pam::ClampFlags;
-use pe_hybrid::model::{HybridDynamics, ModelParams};
+use pe_hybrid::model::ModelParams;
 use pe_hybrid_msgs::{DiagnosticStatus, Header, PressureCommand};
 use serde::{Deserialize, Serialize};
 
@@ -21,6 +22,8 @@ pub struct PamConverterParams {
     pub period: f64,
     /// Joint states missing this many periods: safe command.
     pub stale_periods: u32,
+    /// The joint driven, as the joint states name it (the plant bridge's `joint_name`).
+    pub joint_name: String,
     pub pi: PamPiGains,
     pub model: ModelParams,
 }
@@ -30,6 +33,7 @@ impl Default for PamConverterParams {
         Self {
             period: 0.004,
             stale_periods: 3,
+            joint_name: crate::topics::JOINT.into(),
             pi: PamPiGains::default(),
             model: ModelParams::default(),
         }
@@ -39,6 +43,7 @@ impl Default for PamConverterParams {
 impl NodeParams for PamConverterParams {
     fn validate(&self) -> Result<(), String> {
         control_loop::validate_timing(self.period, self.stale_periods, self.model.dt)?;
+        control_loop::validate_joint_name(&self.joint_name)?;
         for (k, v) in [
             ("pi.kp", self.pi.kp),
             ("pi.ki", self.pi.ki),
@@ -65,6 +70,9 @@ impl ControllerParams for PamConverterParams {
     }
     fn suite(&self) -> pe_hybrid::suite::SuiteBlock {
         pe_hybrid::suite::SuiteBlock::new(&self.model, None)
+    }
+    fn joint_name(&self) -> &str {
+        &self.joint_name
     }
 }
 
@@ -111,16 +119,47 @@ impl std::fmt::Display for PamStatus {
     }
 }
 
-struct PamLaw {
-    controller: PamController,
-    dynamics: HybridDynamics,
-    period: f64,
-}
+/// The converter node's law: [`PamLaw`] with its messages.
+pub struct PamNode;
 
-impl ControlLaw for PamLaw {
+impl ControlLaw for PamNode {
+    type Core = PamLaw;
     type Msg = PressureCommand;
     type Params = PamConverterParams;
     type Status = PamStatus;
+
+    fn core(p: &PamConverterParams) -> Result<PamLaw, String> {
+        Ok(PamLaw::new(&p.model, p.pi))
+    }
+
+    fn reconfigure(core: &mut PamLaw, p: &PamConverterParams) -> Result<(), String> {
+        core.set_gains(p.pi);
+        Ok(())
+    }
+
+    fn message(header: Header, out: &PamCommand) -> PressureCommand {
+        PressureCommand {
+            header,
+            plan_id: out.plan_id.unwrap_or(0),
+            pressure: out.pressure,
+            feedforward: out.feedforward,
+            correction: out.correction,
+            desired_torque: out.desired_torque,
+            saturated: out.saturated,
+        }
+    }
+
+    fn status(out: &PamCommand) -> PamStatus {
+        match out.plan_id {
+            None => PamStatus::Idle,
+            Some(plan_id) => PamStatus::Following {
+                plan_id,
+                saturated: out.saturated,
+                map: out.map,
+                load_cell_missing: out.load_cell_missing,
+            },
+        }
+    }
 
     fn level(s: &PamStatus) -> u8 {
         match s {
@@ -137,74 +176,10 @@ impl ControlLaw for PamLaw {
             ("desired_torque", format!("{:.3}", m.desired_torque)),
         ]
     }
-
-    fn reconfigure(&mut self, p: &PamConverterParams) -> Result<(), String> {
-        self.controller.set_gains(p.pi);
-        Ok(())
-    }
-
-    fn new_plan(&mut self, _plan: &PlannedTrajectory) {
-        self.controller.reset();
-    }
-
-    fn command(
-        &mut self,
-        header: Header,
-        s: &ArmSample,
-        plan: Option<&PlannedTrajectory>,
-    ) -> (PressureCommand, PamStatus) {
-        let step = plan.and_then(|p| p.step_at(s.t).map(|st| (p.plan_id, st)));
-        let Some((plan_id, st)) = step else {
-            return (self.safe(header), PamStatus::Idle);
-        };
-        let demand = PlannedTrajectory::pam_demand(&st, self.dynamics.beta());
-        let planned = demand.torque;
-        // Without a recent load-cell reading the PI loop holds (feed-forward only).
-        let measured = s.pam_torque.unwrap_or(planned);
-        let out = self
-            .controller
-            .next(&demand, s.theta, measured, self.period);
-        let status = PamStatus::Following {
-            plan_id,
-            saturated: out.saturated,
-            map: out.map_flags,
-            load_cell_missing: s.pam_torque.is_none(),
-        };
-        let msg = PressureCommand {
-            header,
-            plan_id,
-            pressure: out.pressure,
-            feedforward: out.feedforward,
-            correction: out.correction,
-            desired_torque: planned,
-            saturated: out.saturated,
-        };
-        (msg, status)
-    }
-
-    fn safe(&mut self, header: Header) -> PressureCommand {
-        let out = self.controller.safe();
-        PressureCommand {
-            header,
-            plan_id: 0,
-            pressure: out.pressure,
-            feedforward: 0.0,
-            correction: 0.0,
-            desired_torque: 0.0,
-            saturated: false,
-        }
-    }
 }
 
 pub async fn run() -> Result<(), NodeError> {
     let rn = RosNode::<PamConverterParams>::start("pam_converter", "/pe_arm")
         .map_err(NodeError::Config)?;
-    control_loop::run(rn, topics::PRESSURE_COMMAND, |p: &PamConverterParams| {
-        Ok(PamLaw {
-            controller: PamController::new(&p.model, p.pi),
-            dynamics: HybridDynamics::new(&p.model),
-            period: p.period,
-        })
-    })
-    .await
+    control_loop::run::<PamNode>(rn, topics::PRESSURE_COMMAND).await
 }

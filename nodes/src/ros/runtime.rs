@@ -123,15 +123,47 @@ impl<P: NodeParams> RosNode<P> {
         Self::start_with(default_node, default_namespace, &args)
     }
 
-    /// Starts the node from parsed arguments.
+    /// The parameters the node would start with, from the process's argv, without starting
+    /// anything: for what must be done before the DDS participant exists (the real-time
+    /// options, which its threads then inherit). `None` where [`Self::start`] would print
+    /// the usage or refuse the arguments or parameters: it says why.
+    pub fn preload(default_node: &str, default_namespace: &str) -> Option<P> {
+        let args = RosArgs::parse(std::env::args().skip(1)).ok()?;
+        if !args.other.is_empty() {
+            return None;
+        }
+        let names = NameResolver::new(default_node, default_namespace, &args).ok()?;
+        let overrides: Vec<(String, String)> = args
+            .params_for(&names.node)
+            .map(|p| (p.name.clone(), p.value.clone()))
+            .collect();
+        let fqn = names.fully_qualified_node();
+        params::load::<P>(&args.params_files, &overrides, &fqn, &names.node)
+            .ok()
+            .map(|(p, _)| p)
+    }
+
+    /// Starts the node from parsed arguments and the process's environment.
     pub fn start_with(
         default_node: &str,
         default_namespace: &str,
         args: &RosArgs,
     ) -> Result<Self, String> {
+        let env = RosEnv::from_env().map_err(|e| e.to_string())?;
+        Self::start_in(default_node, default_namespace, args, env)
+    }
+
+    /// Starts the node from parsed arguments in `env` (its domain and discovery range):
+    /// for a program with participants on several domains, or a test that must not touch
+    /// the process's environment.
+    pub fn start_in(
+        default_node: &str,
+        default_namespace: &str,
+        args: &RosArgs,
+        env: RosEnv,
+    ) -> Result<Self, String> {
         let names =
             NameResolver::new(default_node, default_namespace, args).map_err(|e| e.to_string())?;
-        let env = RosEnv::from_env().map_err(|e| e.to_string())?;
         let overrides: Vec<(String, String)> = args
             .params_for(&names.node)
             .map(|p| (p.name.clone(), p.value.clone()))
@@ -221,7 +253,7 @@ impl<P: NodeParams> RosNode<P> {
 
     /// A snapshot of the current parameters.
     pub fn params(&self) -> P {
-        self.params.read().map(|p| p.clone()).unwrap_or_default()
+        snapshot(&self.params)
     }
 
     /// A watch on the parameters for a loop: it clones them only when a set succeeded.
@@ -400,8 +432,18 @@ impl<P: Clone> ParamWatch<P> {
             return None;
         }
         self.seen = g;
-        self.params.read().ok().map(|p| p.clone())
+        Some(snapshot(&self.params))
     }
+}
+
+/// The parameters in force. They are only ever replaced whole, once validated, under the
+/// write lock, so a lock poisoned by a panic elsewhere still holds the last validated set:
+/// that set is used, never the defaults.
+fn snapshot<P: Clone>(params: &RwLock<P>) -> P {
+    params
+        .read()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+        .clone()
 }
 
 /// The type name of `M`, with its RIHS01 type hash where the suite knows the type's

@@ -24,3 +24,17 @@ pub fn ros_command(exe: &str, domain: u16) -> Command {
         .env_remove("RMW_IMPLEMENTATION");
     c
 }
+
+/// A participant of the test itself on ROS domain `domain`, discovery on loopback only, the
+/// service mapping of `rmw` (`None`: the default). Passed to the node, not set in the
+/// environment, which the tests of a binary share across their threads.
+#[allow(dead_code)]
+pub fn loopback_env(domain: u16, rmw: Option<&str>) -> pe_hybrid_nodes::ros::env::RosEnv {
+    pe_hybrid_nodes::ros::env::RosEnv::from_lookup(|k| match k {
+        "ROS_DOMAIN_ID" => Some(domain.to_string()),
+        "ROS_AUTOMATIC_DISCOVERY_RANGE" => Some("LOCALHOST".into()),
+        "RMW_IMPLEMENTATION" => rmw.map(str::to_string),
+        _ => None,
+    })
+    .expect("a valid test environment")
+}

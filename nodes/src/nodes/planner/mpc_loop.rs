@@ -97,13 +97,13 @@ impl MpcThread {
         }
     }
 
-    /// Ends the loop after its current cycle (waiting for it). Outputs it queued before
+    /// Ends the loop after its current cycle, without waiting for it (the caller is the
+    /// node's executor). Outputs it queued before, and the one of a cycle still running,
     /// may still be read: they carry its plan id.
     pub fn stop(&mut self) {
         self.states = None;
-        if let Some(j) = self.join.take() {
-            let _ = j.join();
-        }
+        // Detached: the thread sees its input closed and ends by itself.
+        drop(self.join.take());
     }
 }
 
@@ -113,31 +113,74 @@ impl Drop for MpcThread {
     }
 }
 
-/// The cycle times of an execution, for its report.
-#[derive(Debug, Clone, Default)]
+/// Width of a bin of [`CycleStats`] [s].
+const BIN: f64 = 10e-6;
+/// Bins of [`CycleStats`]: cycles up to 100 ms to 10 us; longer ones in the last.
+const BINS: usize = 10_000;
+
+/// The cycle times of an execution, for its report: a histogram of fixed size, so that a
+/// long execution's cycles take no more memory than a short one's.
+#[derive(Debug, Clone)]
 pub struct CycleStats {
-    pub seconds: Vec<f64>,
+    bins: Vec<u32>,
+    cycles: u64,
+    max: f64,
     pub skipped: usize,
     pub iterations: usize,
 }
 
+impl Default for CycleStats {
+    fn default() -> Self {
+        Self {
+            bins: vec![0; BINS],
+            cycles: 0,
+            max: 0.0,
+            skipped: 0,
+            iterations: 0,
+        }
+    }
+}
+
 impl CycleStats {
+    /// A cycle of `seconds`.
+    pub fn push(&mut self, seconds: f64) {
+        let bin = ((seconds.max(0.0) / BIN) as usize).min(BINS - 1);
+        self.bins[bin] = self.bins[bin].saturating_add(1);
+        self.cycles += 1;
+        self.max = self.max.max(seconds);
+    }
+
+    /// The cycles' time at quantile `q` [s]: the upper edge of its bin.
+    fn quantile(&self, q: f64) -> f64 {
+        let rank = ((self.cycles - 1) as f64 * q).round() as u64;
+        let mut seen = 0u64;
+        for (i, &n) in self.bins.iter().enumerate() {
+            seen += u64::from(n);
+            if seen > rank {
+                return ((i + 1) as f64 * BIN).min(self.max);
+            }
+        }
+        self.max
+    }
+
     /// `cycles, p50, p99, max` [ms], and how many took longer than `period` [s].
     pub fn summary(&self, period: f64) -> String {
-        let mut s = self.seconds.clone();
-        if s.is_empty() {
+        if self.cycles == 0 {
             return "no MPC cycle ran".into();
         }
-        s.sort_by(f64::total_cmp);
-        let q = |p: f64| 1e3 * s[((s.len() - 1) as f64 * p).round() as usize];
-        let misses = s.iter().filter(|&&c| c > period).count();
+        // Cycles in bins that end at or below the period are within it.
+        let within: u64 = self.bins[..((period / BIN).round() as usize).min(BINS)]
+            .iter()
+            .map(|&n| u64::from(n))
+            .sum();
+        let misses = self.cycles - within;
         format!(
             "{} MPC cycles ({:.1} iterations each): p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms; {misses} over the {:.1} ms period; {} joint states skipped while a cycle ran",
-            s.len(),
-            self.iterations as f64 / s.len() as f64,
-            q(0.5),
-            q(0.99),
-            1e3 * s[s.len() - 1],
+            self.cycles,
+            self.iterations as f64 / self.cycles as f64,
+            1e3 * self.quantile(0.5),
+            1e3 * self.quantile(0.99),
+            1e3 * self.max,
             period * 1e3,
             self.skipped
         )
@@ -186,5 +229,34 @@ mod tests {
         th.send(10.8, State::zeros());
         // The thread has ended: its sender is gone and nothing more comes.
         assert!(outputs.blocking_recv().is_none());
+    }
+
+    #[test]
+    fn cycle_stats_take_the_same_memory_for_any_number_of_cycles_and_keep_their_quantiles() {
+        let mut s = CycleStats::default();
+        let cap = s.bins.capacity();
+        // 1000 cycles of 0.50 .. 1.499 ms, one of 150 ms (beyond the last bin).
+        for k in 0..1000 {
+            s.push(0.5e-3 + k as f64 * 1e-6);
+        }
+        s.push(0.150);
+        assert_eq!(s.bins.capacity(), cap);
+        let text = s.summary(0.004);
+        assert!(text.starts_with("1001 MPC cycles"), "{text}");
+        // Quantiles to the bin's 10 us.
+        assert!(
+            (s.quantile(0.5) - 1.0e-3).abs() <= 11e-6,
+            "{}",
+            s.quantile(0.5)
+        );
+        assert!(
+            (s.quantile(0.99) - 1.49e-3).abs() <= 11e-6,
+            "{}",
+            s.quantile(0.99)
+        );
+        assert!(
+            text.contains("max 150.000 ms") && text.contains("1 over the 4.0 ms period"),
+            "{text}"
+        );
     }
 }

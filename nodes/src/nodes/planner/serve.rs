@@ -29,7 +29,7 @@ use pe_hybrid::stopping::{predicted_state, stop_task};
 use pe_hybrid::State;
 use pe_hybrid_msgs::*;
 use ros2_client::action::{AsyncActionServer, ExecutingGoalHandle, GoalEndStatus};
-use ros2_client::Publisher;
+use ros2_client::{Publisher, RmwRequestId};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -98,26 +98,54 @@ impl Outlets {
     }
 }
 
-/// Solves `request` from `x0` off the executor.
-async fn solve_off(
-    request: Request,
-    x0: Option<State>,
-    params: &PlannerParams,
-) -> Result<Solved, String> {
-    let (model, phases) = (params.model, params.phases);
-    tokio::task::spawn_blocking(move || solve(&request, x0, &model, &phases))
-        .await
-        .map_err(|e| format!("solver task failed: {e}"))?
+/// The results of the solves running off the loop, each with its job's number.
+type SolveResults = tokio::sync::mpsc::UnboundedReceiver<(u64, Result<Solved, String>)>;
+
+/// Who waits for an execution's plan.
+enum Asker {
+    /// An accepted goal of `~/execute_task`.
+    Goal(ExecutingGoalHandle<ExecuteTaskGoal>),
+    /// A `~/plan` request with `execute`.
+    Service(RmwRequestId, PlanTrajectoryRequest),
 }
 
-/// Solves the controlled end of what `sent` runs at `t_s` (`None`: it is ending at rest by
-/// itself).
-async fn solve_stop(
+/// An execution whose plan is being solved off the loop, and what was decided before.
+struct PendingExecution {
+    job: u64,
+    asker: Asker,
+    mpc: bool,
+    /// When it would take over had the solve been instant, and whether a plan in force
+    /// then is spliced (the new plan starts from where that one takes the arm).
+    t_guess: f64,
+    splice: bool,
+    swing: Option<(f64, f64, f64)>,
+    solver: Option<pe_hybrid::ilqg::Settings>,
+}
+
+impl PendingExecution {
+    fn who(&self) -> String {
+        match &self.asker {
+            Asker::Goal(h) => format!("goal {:?}", h.goal_id()),
+            Asker::Service(..) => "a ~/plan request".into(),
+        }
+    }
+}
+
+/// A plan that is not executed, being solved off the loop for `~/plan`.
+struct PendingPlan {
+    job: u64,
+    id: RmwRequestId,
+    req: PlanTrajectoryRequest,
+}
+
+/// The controlled end of what `sent` runs at `t_s`, as a task to solve (`None`: it is
+/// ending at rest by itself).
+fn stop_spec(
     sent: &[Running],
     t_s: f64,
     arm: &ArmState,
     params: &PlannerParams,
-) -> Result<Option<(HybridTrajectory, f64)>, String> {
+) -> Result<Option<StopWork>, String> {
     let preset = Preset::builtin(&params.swing_preset).map_err(|e| e.to_string())?;
     let base = preset
         .to_spec(&Overrides::default())
@@ -127,7 +155,7 @@ async fn solve_stop(
     } else {
         (arm.state(&params.model), arm.stamp)
     };
-    let Some(spec) = stop_task(
+    let spec = stop_task(
         &sent.iter().map(|r| (&r.plan, r.swing)).collect::<Vec<_>>(),
         t_s,
         measured,
@@ -135,15 +163,39 @@ async fn solve_stop(
         base.weights,
         base.motor_limit,
         &params.phases,
-    ) else {
-        return Ok(None);
-    };
-    let (model, solver) = (params.model, preset.solver);
-    let p = tokio::task::spawn_blocking(move || plan(&model, &spec, &solver, |_| {}))
-        .await
-        .map_err(|e| format!("solver task failed: {e}"))?
-        .map_err(|e| format!("solver: {e}"))?;
-    Ok(Some((trajectory_msg(&p, 0, Some(t_s)), p.metrics.solve_ms)))
+    );
+    Ok(spec.map(|spec| StopWork {
+        spec,
+        solver: preset.solver,
+        t_s,
+    }))
+}
+
+/// A controlled end to solve.
+struct StopWork {
+    spec: pe_hybrid::task::TaskSpec,
+    solver: pe_hybrid::ilqg::Settings,
+    /// When it takes over.
+    t_s: f64,
+}
+
+impl StopWork {
+    /// Solves it off the executor: its trajectory message (starting at `t_s`, plan id 0) and
+    /// the solve's time [ms].
+    async fn solve(self, params: &PlannerParams) -> Result<(HybridTrajectory, f64), String> {
+        let (model, spec, solver, t_s) = (params.model, self.spec, self.solver, self.t_s);
+        let p = tokio::task::spawn_blocking(move || plan(&model, &spec, &solver, |_| {}))
+            .await
+            .map_err(|e| format!("solver task failed: {e}"))?
+            .map_err(|e| format!("solver: {e}"))?;
+        Ok((trajectory_msg(&p, 0, Some(t_s)), p.metrics.solve_ms))
+    }
+}
+
+/// What a stop decided at once: its answer, and the controlled end still to solve.
+struct StopTaken {
+    answer: String,
+    work: Option<(u64, StopWork)>,
 }
 
 /// Sends a goal's result, off the loop: it waits for the client's `get_result` (rclpy asks
@@ -219,6 +271,15 @@ struct Planner {
     rest: RestDetector,
     /// The outputs of an MPC thread just started, for the loop to read.
     new_mpc: Option<MpcOutputs>,
+    /// Where the solves off the loop send their results, and the next job's number.
+    solved_tx: tokio::sync::mpsc::UnboundedSender<(u64, Result<Solved, String>)>,
+    next_job: u64,
+    /// The execution whose plan is being solved (one at a time: a newer one replaces it).
+    solving: Option<PendingExecution>,
+    /// The plans being solved for `~/plan` without `execute`.
+    planning: Vec<PendingPlan>,
+    /// `~/plan` replies to send.
+    replies: Vec<(RmwRequestId, PlanTrajectoryResponse)>,
 }
 
 impl Planner {
@@ -343,19 +404,25 @@ impl Planner {
         }
     }
 
-    /// Solves and publishes an executed plan for `request`. While a plan runs, the new one
-    /// takes over `execute_lead` after the latest joint state, from where the arm will be
-    /// then; otherwise it starts `execute_lead` after the latest joint state once solved.
-    async fn execute<S, X, E>(
-        &mut self,
-        request: Request,
-        mpc: bool,
-        params: &PlannerParams,
-        js: &mut S,
-    ) -> Result<(Solved, PlannedTrajectory), String>
-    where
-        S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
-    {
+    /// Starts solving `request` from `x0` off the loop; its result comes back with the
+    /// returned job number.
+    fn spawn_solve(&mut self, request: Request, x0: Option<State>, params: &PlannerParams) -> u64 {
+        self.next_job += 1;
+        let job = self.next_job;
+        let tx = self.solved_tx.clone();
+        let (model, phases) = (params.model, params.phases);
+        tokio::task::spawn_blocking(move || {
+            // A job dropped meanwhile (stopped, canceled, replaced) has no receiver to care.
+            let _ = tx.send((job, solve(&request, x0, &model, &phases)));
+        });
+        job
+    }
+
+    /// Starts solving an executed plan for `request`, off the loop: while a plan runs, the
+    /// new one takes over `execute_lead` after the latest joint state, from where the arm
+    /// will be then; otherwise it starts `execute_lead` after the latest joint state once
+    /// solved ([`Self::finish_execute`]). An execution still being solved is replaced.
+    fn start_execute(&mut self, request: Request, mpc: bool, asker: Asker, params: &PlannerParams) {
         let solver = match &request {
             Request::Plan(p) => Some(p.0.solver),
             Request::Excite(_) => None,
@@ -364,13 +431,62 @@ impl Planner {
         let splice = self.in_force(t_guess);
         let x0 = self.state_at(t_guess);
         let swing = swing_of(&request);
-        let solved = solve_off(request, x0, params).await?;
+        let who = match &asker {
+            Asker::Goal(h) => format!("goal {:?}", h.goal_id()),
+            Asker::Service(..) => "a ~/plan request".into(),
+        };
+        self.drop_solving(
+            GoalEndStatus::Aborted,
+            end_reason::PREEMPTED,
+            &format!("replaced by {who} before its plan was out"),
+        );
+        let job = self.spawn_solve(request, x0, params);
+        self.solving = Some(PendingExecution {
+            job,
+            asker,
+            mpc,
+            t_guess,
+            splice,
+            swing,
+            solver,
+        });
+    }
+
+    /// Ends the execution being solved, if any, for `why`: its result is dropped when it
+    /// comes, and nothing of it runs.
+    fn drop_solving(&mut self, status: GoalEndStatus, reason: &'static str, why: &str) {
+        let Some(pending) = self.solving.take() else {
+            return;
+        };
+        self.log.warn(&format!(
+            "{} ended before its plan was out: {why}",
+            pending.who()
+        ));
+        match pending.asker {
+            Asker::Goal(handle) => {
+                let mut r = Execution::aborted(why.to_string());
+                r.end_reason = reason.into();
+                send_result(&self.server, handle, status, r, self.log.clone());
+            }
+            Asker::Service(id, _) => self
+                .replies
+                .push((id, failure(format!("not executed: {why}")))),
+        }
+    }
+
+    /// Publishes the executed plan a solve gave for `pending` (and starts its receading
+    /// horizon).
+    async fn finish_execute(
+        &mut self,
+        pending: &PendingExecution,
+        solved: Solved,
+        params: &PlannerParams,
+    ) -> Result<(Solved, PlannedTrajectory), String> {
         self.envelope(params)
             .check_plan(&solved.msg.theta, solved.msg.dt)?;
-        let t_s = if splice {
-            t_guess
+        let t_s = if pending.splice {
+            pending.t_guess
         } else {
-            self.catch_up(js);
             self.takeover_time(params)
         };
         let id = self.new_id();
@@ -379,16 +495,13 @@ impl Planner {
         msg.header = Header::at(to_time(t_s));
         let plan = planned_trajectory(&msg)?.ok_or("the plan has no start")?;
         self.out.publish(msg).await?;
-        if splice {
-            self.catch_up(js);
-        }
         self.warn_if_late(id, t_s);
-        self.remember(plan.clone(), swing);
+        self.remember(plan.clone(), pending.swing);
         // A new execution ends the receding horizon of the one before (its last policy
         // runs until the new plan takes over).
         self.end_mpc("a new plan took over");
-        if mpc {
-            let (Some(p), Some(solver)) = (solved.plan.as_deref(), solver) else {
+        if pending.mpc {
+            let (Some(p), Some(solver)) = (solved.plan.as_deref(), pending.solver) else {
                 return Err("mpc: only a swing or a swing-up runs by receding horizon".into());
             };
             let m = pe_hybrid::mpc::Mpc::new(&params.model, p, id, t_s, params.mpc, solver)
@@ -408,6 +521,49 @@ impl Planner {
             self.new_mpc = Some(outputs);
         }
         Ok((solved, plan))
+    }
+
+    /// A solve's result: the execution or the `~/plan` request it was for goes on. The
+    /// result of a job dropped meanwhile is dropped.
+    async fn on_solved(&mut self, job: u64, result: Result<Solved, String>) {
+        let params = self.rn.params();
+        if let Some(pending) = self.solving.take_if(|p| p.job == job) {
+            let outcome = match result {
+                Ok(solved) => self.finish_execute(&pending, solved, &params).await,
+                Err(e) => Err(e),
+            };
+            match pending.asker {
+                Asker::Goal(handle) => self.goal_planned(handle, outcome),
+                Asker::Service(id, req) => {
+                    let outcome =
+                        outcome.map(|(solved, plan)| (solved, plan.plan_id, Some(plan.start)));
+                    let reply = self.plan_reply(&req, outcome);
+                    self.replies.push((id, reply));
+                }
+            }
+        } else if let Some(i) = self.planning.iter().position(|p| p.job == job) {
+            let pending = self.planning.remove(i);
+            let envelope = self.envelope(&params);
+            let outcome = match result.and_then(|solved| {
+                envelope
+                    .check_plan(&solved.msg.theta, solved.msg.dt)
+                    .map(|()| solved)
+            }) {
+                Err(e) => Err(e),
+                Ok(solved) => {
+                    let id = self.new_id();
+                    let mut msg = solved.msg.clone();
+                    msg.plan_id = id;
+                    msg.header = Header::at(to_time(0.0));
+                    self.out.publish(msg).await.map(|()| (solved, id, None))
+                }
+            };
+            let reply = self.plan_reply(&pending.req, outcome);
+            self.replies.push((pending.id, reply));
+        } else {
+            self.log
+                .debug(&format!("solve {job}: its execution was dropped meanwhile"));
+        }
     }
 
     /// Ends a receding horizon (its last policy runs on to its end), reporting its cycles.
@@ -446,10 +602,12 @@ impl Planner {
                 skipped,
             } => {
                 let run = self.mpc.as_mut().expect("checked");
-                run.stats.seconds.push(cycle);
+                run.stats.push(cycle);
                 run.stats.iterations += iterations;
                 run.stats.skipped += skipped;
-                let reference = &run.reference[offset.min(run.reference.len() - 1)..];
+                // From the window's first task step on (past the end: the last one; an
+                // empty reference gives an empty slice).
+                let reference = &run.reference[offset.min(run.reference.len().saturating_sub(1))..];
                 let msg = policy_msg(&policy, reference);
                 if let Err(e) = self.out.traj.async_publish(msg).await {
                     self.log
@@ -491,7 +649,8 @@ impl Planner {
         }
     }
 
-    /// Ends whatever runs through a controlled end, for `reason`; the message says what.
+    /// Ends whatever runs through a controlled end, for `reason`: decided at once (the
+    /// answer says what happens), then its controlled end solved and published.
     async fn stop<S, X, E>(
         &mut self,
         reason: &'static str,
@@ -501,6 +660,18 @@ impl Planner {
     where
         S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
     {
+        let taken = self.take_stop(reason, params)?;
+        self.finish_stop(taken.work, reason, params, js).await?;
+        Ok(taken.answer)
+    }
+
+    /// Decides a stop for `reason` without solving anything: what the answer says, and the
+    /// controlled end to solve (its plan id chosen now).
+    fn take_stop(
+        &mut self,
+        reason: &'static str,
+        params: &PlannerParams,
+    ) -> Result<StopTaken, String> {
         let arm = self.arm.ok_or("no joint state from the arm yet")?;
         let t_s = self.takeover_time(params);
         let still = arm.theta.abs() < 0.05 && arm.theta_dot.abs() < 0.05;
@@ -509,91 +680,104 @@ impl Planner {
             .iter()
             .any(|r| !r.plan.finished(arm.stamp) || r.plan.span.hold_at_end);
         if !active && still && self.goal.is_none() {
-            return Ok("nothing to stop: the arm hangs at rest".into());
+            return Ok(StopTaken {
+                answer: "nothing to stop: the arm hangs at rest".into(),
+                work: None,
+            });
         }
         // The stop is decided on the offline plan (an MPC's policies are not in `sent`: its
-        // phases and task time are the plan's). While it is solved no policy goes out (this
-        // loop is here), and the MPC ends before the controlled end does: a later policy
-        // would replace it. An execution already in its controlled end keeps its MPC, which
-        // runs on to the end.
-        let stop = match solve_stop(&self.sent, t_s, &arm, params).await {
-            Ok(s) => s,
-            Err(e) => {
-                // No controlled end: the plan in force runs on to its own end (or hold), and
-                // the goal ends for `reason` then, never as completed.
-                if let Some((_, g)) = self.goal.as_mut() {
-                    g.cut(reason, t_s, None);
-                    g.note(&format!("no controlled end could be planned ({e})"));
-                }
-                return Err(e);
-            }
+        // phases and task time are the plan's).
+        let work = match stop_spec(&self.sent, t_s, &arm, params) {
+            Ok(w) => w,
+            Err(e) => return Err(self.no_controlled_end(reason, t_s, e)),
         };
-        let what = match stop {
-            None => {
-                if let Some((_, e)) = self.goal.as_mut() {
-                    e.cut(reason, t_s, None);
-                }
-                "the plan was already in its controlled end: it finishes at rest".to_string()
+        let Some(work) = work else {
+            if let Some((_, e)) = self.goal.as_mut() {
+                e.cut(reason, t_s, None);
             }
-            Some((mut msg, solve_ms)) => {
-                self.end_mpc(reason);
-                let id = self.new_id();
-                msg.plan_id = id;
-                let plan = planned_trajectory(&msg)?.ok_or("the stop has no start")?;
-                let secs = plan.len() as f64 * plan.dt;
-                self.out.publish(msg).await?;
-                self.catch_up(js);
-                self.warn_if_late(id, t_s);
-                if let Some((_, e)) = self.goal.as_mut() {
-                    e.cut(reason, t_s, Some(plan.clone()));
-                }
-                self.remember(plan, None);
-                format!(
-                    "plan {id} brings the arm to rest from t = {t_s:.3} s ({secs:.1} s, solved in {solve_ms:.1} ms)"
-                )
-            }
+            let answer =
+                "the plan was already in its controlled end: it finishes at rest".to_string();
+            self.log.info(&format!("{reason}: {answer}"));
+            return Ok(StopTaken { answer, work: None });
         };
-        self.log.info(&format!("{reason}: {what}"));
-        Ok(what)
+        // While it is solved no policy goes out (the MPC ends first: a later policy would
+        // replace the controlled end). An execution already in its controlled end keeps its
+        // MPC, which runs on to the end.
+        self.end_mpc(reason);
+        let id = self.new_id();
+        let answer = format!("plan {id} brings the arm to rest from t = {t_s:.3} s");
+        Ok(StopTaken {
+            answer,
+            work: Some((id, work)),
+        })
     }
 
-    /// A goal has been accepted and is executing: plan it and follow it.
-    async fn start_goal<S, X, E>(
+    /// The goal cut short with no controlled end: the plan in force runs on to its own end
+    /// (or hold), and the goal ends for `reason` then, never as completed.
+    fn no_controlled_end(&mut self, reason: &'static str, t_s: f64, e: String) -> String {
+        if let Some((_, g)) = self.goal.as_mut() {
+            g.cut(reason, t_s, None);
+            g.note(&format!("no controlled end could be planned ({e})"));
+        }
+        let msg = format!("{reason}: no controlled end could be planned ({e}); the plan in force runs on to its end");
+        self.log.error(&msg);
+        self.diag.report(
+            DiagnosticStatus::ERROR,
+            &msg,
+            &[],
+            self.arm.map_or(0.0, |a| a.stamp),
+        );
+        e
+    }
+
+    /// Solves and publishes the controlled end a stop decided.
+    async fn finish_stop<S, X, E>(
         &mut self,
-        handle: ExecutingGoalHandle<ExecuteTaskGoal>,
-        request: Request,
-        mpc: bool,
+        work: Option<(u64, StopWork)>,
+        reason: &'static str,
         params: &PlannerParams,
         js: &mut S,
-    ) where
+    ) -> Result<(), String>
+    where
         S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
     {
-        match self.execute(request, mpc, params, js).await {
-            Ok((solved, plan)) => {
-                let t_s = plan.start;
-                let report = SolveReport {
-                    cost: solved.cost,
-                    iterations: solved.iterations as u32,
-                    solve_time: solved.solve_ms * 1e-3,
-                    n_steps: solved.n_steps as u32,
-                    message: format!(
-                        "{}: {} steps, plan {}",
-                        solved.what, solved.n_steps, plan.plan_id
-                    ),
-                };
-                self.log.info(&format!(
-                    "goal {:?}: {}, executing at t = {t_s:.3} s",
-                    handle.goal_id(),
-                    report.message
-                ));
-                let mut msg = solved.msg;
-                msg.plan_id = plan.plan_id;
-                msg.header = Header::at(to_time(t_s));
-                self.goal = Some((handle, Execution::new(plan, &msg, report)));
-            }
+        let Some((id, work)) = work else {
+            return Ok(());
+        };
+        let t_s = work.t_s;
+        let (mut msg, solve_ms) = match work.solve(params).await {
+            Ok(x) => x,
+            Err(e) => return Err(self.no_controlled_end(reason, t_s, e)),
+        };
+        msg.plan_id = id;
+        let plan = planned_trajectory(&msg)?.ok_or("the stop has no start")?;
+        let secs = plan.len() as f64 * plan.dt;
+        self.out.publish(msg).await?;
+        self.catch_up(js);
+        self.warn_if_late(id, t_s);
+        if let Some((_, e)) = self.goal.as_mut() {
+            e.cut(reason, t_s, Some(plan.clone()));
+        }
+        self.remember(plan, None);
+        self.log.info(&format!(
+            "{reason}: plan {id} brings the arm to rest from t = {t_s:.3} s ({secs:.1} s, solved in {solve_ms:.1} ms)"
+        ));
+        Ok(())
+    }
+
+    /// A goal's plan is solved and out (or could not be had): it is followed from its
+    /// start, and the goal it takes over from ends then. If it failed, the goal running
+    /// goes on.
+    fn goal_planned(
+        &mut self,
+        handle: ExecutingGoalHandle<ExecuteTaskGoal>,
+        outcome: Result<(Solved, PlannedTrajectory), String>,
+    ) {
+        let gid = handle.goal_id();
+        let (solved, plan) = match outcome {
+            Ok(x) => x,
             Err(e) => {
-                self.log
-                    .warn(&format!("goal {:?} aborted: {e}", handle.goal_id()));
+                self.log.warn(&format!("goal {gid:?} aborted: {e}"));
                 send_result(
                     &self.server,
                     handle,
@@ -601,22 +785,52 @@ impl Planner {
                     Execution::aborted(e),
                     self.log.clone(),
                 );
+                return;
             }
+        };
+        let t_s = plan.start;
+        let report = SolveReport {
+            cost: solved.cost,
+            iterations: solved.iterations as u32,
+            solve_time: solved.solve_ms * 1e-3,
+            n_steps: solved.n_steps as u32,
+            message: format!(
+                "{}: {} steps, plan {}",
+                solved.what, solved.n_steps, plan.plan_id
+            ),
+        };
+        self.log.info(&format!(
+            "goal {gid:?}: {}, executing at t = {t_s:.3} s",
+            report.message
+        ));
+        let mut msg = solved.msg;
+        msg.plan_id = plan.plan_id;
+        msg.header = Header::at(to_time(t_s));
+        let old = self
+            .goal
+            .replace((handle, Execution::new(plan, &msg, report)));
+        if let Some((h, mut e)) = old {
+            let status = match e.ending() {
+                // Already ending (canceled, stopped): it keeps its reason.
+                Some(end_reason::CANCELED) => GoalEndStatus::Canceled,
+                Some(_) => GoalEndStatus::Aborted,
+                None => {
+                    e.cut(end_reason::PREEMPTED, t_s, None);
+                    GoalEndStatus::Aborted
+                }
+            };
+            self.log
+                .info(&format!("goal {:?} preempted by goal {gid:?}", h.goal_id()));
+            send_result(&self.server, h, status, e.result(), self.log.clone());
         }
     }
 
-    /// Answers `~/plan`.
-    async fn serve_plan<S, X, E>(
-        &mut self,
-        req: &PlanTrajectoryRequest,
-        js: &mut S,
-    ) -> PlanTrajectoryResponse
-    where
-        S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
-    {
+    /// Takes a `~/plan` request: its reply now when it is refused, or later (in
+    /// `replies`) once it is solved off the loop.
+    fn serve_plan(&mut self, id: RmwRequestId, req: PlanTrajectoryRequest) {
         let params = self.rn.params();
         let stamp = self.arm.map_or(0.0, |a| a.stamp);
-        let request = match interpret(req, &params, &self.envelope(&params)) {
+        let request = match interpret(&req, &params, &self.envelope(&params)) {
             Ok(r) => r,
             Err(message) => {
                 self.log.warn(&format!("rejected request: {message}"));
@@ -626,98 +840,87 @@ impl Planner {
                     &[],
                     stamp,
                 );
-                return failure(message);
+                return self.replies.push((id, failure(message)));
             }
         };
-        let outcome = if req.execute {
-            if let Some((h, _)) = &self.goal {
-                let message = format!(
-                    "cannot execute: goal {:?} of ~/execute_task is executing (cancel it, or call ~/stop)",
-                    h.goal_id()
-                );
-                self.log.warn(&message);
-                return failure(message);
-            }
-            if let Some(message) = self.cannot_execute(&params) {
-                self.log.warn(&message);
-                return failure(message);
-            }
-            if self.moving_freely() {
-                let message = "cannot execute: the arm is moving with no plan in force; call \
-                               again once it has come to rest (an action goal waits for it)"
-                    .to_string();
-                self.log.warn(&message);
-                return failure(message);
-            }
-            self.execute(request, req.mpc, &params, js)
-                .await
-                .map(|(solved, plan)| (solved, plan.plan_id, Some(plan.start)))
+        if !req.execute {
+            let job = self.spawn_solve(request, None, &params);
+            return self.planning.push(PendingPlan { job, id, req });
+        }
+        let busy = if let Some((h, _)) = &self.goal {
+            Some(format!("cannot execute: goal {:?} of ~/execute_task is executing (cancel it, or call ~/stop)", h.goal_id()))
+        } else if let Some(p) = &self.solving {
+            Some(format!(
+                "cannot execute: the plan of {} is being solved (cancel it, or call ~/stop)",
+                p.who()
+            ))
+        } else if let Some(message) = self.cannot_execute(&params) {
+            Some(message)
+        } else if self.moving_freely() {
+            Some("cannot execute: the arm is moving with no plan in force; call again once it has come to rest (an action goal waits for it)".to_string())
         } else {
-            let envelope = self.envelope(&params);
-            match solve_off(request, None, &params).await.and_then(|solved| {
-                envelope
-                    .check_plan(&solved.msg.theta, solved.msg.dt)
-                    .map(|()| solved)
-            }) {
-                Err(e) => Err(e),
-                Ok(solved) => {
-                    let id = self.new_id();
-                    let mut msg = solved.msg.clone();
-                    msg.plan_id = id;
-                    msg.header = Header::at(to_time(0.0));
-                    self.out.publish(msg).await.map(|()| (solved, id, None))
-                }
-            }
+            None
         };
-        match outcome {
-            Err(e) => failure(e),
-            Ok((p, id, start)) => {
-                let ignored = ignored_fields(req);
-                let message = format!(
-                    "{}: {} steps, cost {:.6e}, {} iterations, {:.1} ms, {}{}{}",
-                    p.what,
-                    p.n_steps,
-                    p.cost,
-                    p.iterations,
-                    p.solve_ms,
-                    p.stop,
-                    start.map_or(String::new(), |s| format!(", executing at t = {s:.3} s")),
-                    if ignored.is_empty() {
-                        String::new()
-                    } else {
-                        format!("; ignored: {}", ignored.join(", "))
-                    }
-                );
-                self.log.info(&message);
-                self.diag.report(
-                    if p.converged {
-                        DiagnosticStatus::OK
-                    } else {
-                        DiagnosticStatus::WARN
-                    },
-                    if p.converged {
-                        "last plan converged"
-                    } else {
-                        "last plan did not converge"
-                    },
-                    &[
-                        ("plan_id", id.to_string()),
-                        ("cost", format!("{:.6e}", p.cost)),
-                        ("iterations", p.iterations.to_string()),
-                        ("stop", p.stop.clone()),
-                    ],
-                    stamp,
-                );
-                PlanTrajectoryResponse {
-                    success: true,
-                    message,
-                    plan_id: id,
-                    cost: p.cost,
-                    iterations: p.iterations as u32,
-                    solve_time: p.solve_ms * 1e-3,
-                    n_steps: p.n_steps as u32,
-                }
+        if let Some(message) = busy {
+            self.log.warn(&message);
+            return self.replies.push((id, failure(message)));
+        }
+        let mpc = req.mpc;
+        self.start_execute(request, mpc, Asker::Service(id, req), &params);
+    }
+
+    /// The reply to a `~/plan` request once solved: the plan's figures, or why it failed.
+    fn plan_reply(
+        &mut self,
+        req: &PlanTrajectoryRequest,
+        outcome: Result<(Solved, u64, Option<f64>), String>,
+    ) -> PlanTrajectoryResponse {
+        let stamp = self.arm.map_or(0.0, |a| a.stamp);
+        let (p, id, start) = match outcome {
+            Err(e) => return failure(e),
+            Ok(x) => x,
+        };
+        let ignored = ignored_fields(req);
+        let message = format!(
+            "{}: {} steps, cost {:.6e}, {} iterations, {:.1} ms, {}{}{}",
+            p.what,
+            p.n_steps,
+            p.cost,
+            p.iterations,
+            p.solve_ms,
+            p.stop,
+            start.map_or(String::new(), |s| format!(", executing at t = {s:.3} s")),
+            if ignored.is_empty() {
+                String::new()
+            } else {
+                format!("; ignored: {}", ignored.join(", "))
             }
+        );
+        self.log.info(&message);
+        let (level, what) = if p.converged {
+            (DiagnosticStatus::OK, "last plan converged")
+        } else {
+            (DiagnosticStatus::WARN, "last plan did not converge")
+        };
+        self.diag.report(
+            level,
+            what,
+            &[
+                ("plan_id", id.to_string()),
+                ("cost", format!("{:.6e}", p.cost)),
+                ("iterations", p.iterations.to_string()),
+                ("stop", p.stop.clone()),
+            ],
+            stamp,
+        );
+        PlanTrajectoryResponse {
+            success: true,
+            message,
+            plan_id: id,
+            cost: p.cost,
+            iterations: p.iterations as u32,
+            solve_time: p.solve_ms * 1e-3,
+            n_steps: p.n_steps as u32,
         }
     }
 
@@ -746,7 +949,12 @@ impl Planner {
     {
         let Some(arm) = self.arm else { return };
         let t_s = self.takeover_time(params);
-        match solve_stop(&[], t_s, &arm, params).await {
+        let solved = match stop_spec(&[], t_s, &arm, params) {
+            Ok(Some(work)) => work.solve(params).await.map(Some),
+            Ok(None) => Ok(None),
+            Err(e) => Err(e),
+        };
+        match solved {
             Ok(Some((mut msg, solve_ms))) => {
                 let id = self.new_id();
                 msg.plan_id = id;
@@ -775,39 +983,16 @@ impl Planner {
         }
     }
 
-    /// Plans and starts `executing`; a goal it preempts ends once its plan is out, from its
-    /// start (if the new one fails, the old one goes on).
-    async fn begin_goal<S, X, E>(
+    /// Plans `executing` off the loop; a goal it preempts ends once its plan is out, from
+    /// its start (if the new one fails, the old one goes on).
+    fn begin_goal(
         &mut self,
         executing: ExecutingGoalHandle<ExecuteTaskGoal>,
         request: Request,
         mpc: bool,
         params: &PlannerParams,
-        js: &mut S,
-    ) where
-        S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
-    {
-        let gid = executing.goal_id();
-        let old = self.goal.take();
-        self.start_goal(executing, request, mpc, params, js).await;
-        match (old, self.goal.as_ref().map(|(_, e)| e.plan.start)) {
-            (Some((h, mut e)), Some(t_s)) => {
-                let status = match e.ending() {
-                    // Already ending (canceled, stopped): it keeps its reason.
-                    Some(end_reason::CANCELED) => GoalEndStatus::Canceled,
-                    Some(_) => GoalEndStatus::Aborted,
-                    None => {
-                        e.cut(end_reason::PREEMPTED, t_s, None);
-                        GoalEndStatus::Aborted
-                    }
-                };
-                self.log
-                    .info(&format!("goal {:?} preempted by goal {gid:?}", h.goal_id()));
-                send_result(&self.server, h, status, e.result(), self.log.clone());
-            }
-            (Some(old), None) => self.goal = Some(old),
-            (None, _) => {}
-        }
+    ) {
+        self.start_execute(request, mpc, Asker::Goal(executing), params);
     }
 
     /// Ends the goal waiting for rest, if any, for `why`, with `status`.
@@ -948,6 +1133,7 @@ pub async fn run() -> Result<(), NodeError> {
     let mut diags = Box::pin(diag_sub.async_stream());
     let shutdown = shutdown_signal();
     tokio::pin!(shutdown);
+    let (solved_tx, mut solved_rx): (_, SolveResults) = tokio::sync::mpsc::unbounded_channel();
     let mut p = Planner {
         rn,
         log,
@@ -967,6 +1153,11 @@ pub async fn run() -> Result<(), NodeError> {
         safety: SafetyConfig::default(),
         bridge: None,
         rest: RestDetector::default(),
+        solved_tx,
+        next_job: 0,
+        solving: None,
+        planning: Vec::new(),
+        replies: Vec::new(),
     };
     let mut mpc_rx: Option<MpcOutputs> = None;
     p.diag.report(DiagnosticStatus::OK, "ready", &[], 0.0);
@@ -981,6 +1172,7 @@ pub async fn run() -> Result<(), NodeError> {
         }
         tokio::select! {
             _ = &mut shutdown => break,
+            Some((job, r)) = solved_rx.recv() => p.on_solved(job, r).await,
             out = next_mpc(&mut mpc_rx) => match out {
                 Some((id, o)) => {
                     if p.on_mpc(id, o).await {
@@ -1034,6 +1226,7 @@ pub async fn run() -> Result<(), NodeError> {
                     let running = p.goal.is_some() || p.waiting.is_some() || !p.sent.is_empty();
                     p.abort_goal(&why);
                     p.end_waiting(GoalEndStatus::Aborted, end_reason::ABORTED, &why);
+                    p.drop_solving(GoalEndStatus::Aborted, end_reason::ABORTED, &why);
                     if running {
                         let params = p.rn.params();
                         p.release(&params).await;
@@ -1073,7 +1266,7 @@ pub async fn run() -> Result<(), NodeError> {
                         }
                         let w = p.waiting.take().expect("checked");
                         p.log.info(&format!("goal {:?}: the arm is at rest, planning it", w.handle.goal_id()));
-                        p.begin_goal(w.handle, w.request, w.mpc, &params, &mut js).await;
+                        p.begin_goal(w.handle, w.request, w.mpc, &params);
                     }
                 }
             }
@@ -1091,6 +1284,9 @@ pub async fn run() -> Result<(), NodeError> {
                     r.end_reason = end_reason::ABORTED.into();
                     r.message = format!("{}; {why}", r.message);
                     send_result(&server, h, GoalEndStatus::Aborted, r, p.log.clone());
+                } else if lost && p.solving.is_some() {
+                    let why = format!("no joint state for {patience:.1} s: the arm's state is unknown");
+                    p.drop_solving(GoalEndStatus::Aborted, end_reason::ABORTED, &why);
                 } else if lost && p.waiting.is_some() {
                     let why = format!("no joint state for {patience:.1} s: the arm's state is unknown, nothing was planned");
                     p.end_waiting(GoalEndStatus::Aborted, end_reason::ABORTED, &why);
@@ -1122,9 +1318,11 @@ pub async fn run() -> Result<(), NodeError> {
                 let envelope = p.envelope(&params);
                 let refusal = match interpret(&goal_request(&goal), &params, &envelope) {
                     Err(e) => Some(e),
-                    Ok(_) if params.busy_goal == "reject" && (p.goal.is_some() || p.waiting.is_some()) => {
-                        let busy = p.goal.as_ref().map(|(h, _)| h.goal_id()).or(p.waiting.as_ref().map(|w| w.handle.goal_id()));
-                        Some(format!("goal {busy:?} is executing (parameter busy_goal = reject): cancel it first"))
+                    Ok(_) if params.busy_goal == "reject" && (p.goal.is_some() || p.waiting.is_some() || p.solving.is_some()) => {
+                        let busy = p.goal.as_ref().map(|(h, _)| format!("goal {:?}", h.goal_id()))
+                            .or(p.waiting.as_ref().map(|w| format!("goal {:?}", w.handle.goal_id())))
+                            .or(p.solving.as_ref().map(|s| s.who()));
+                        Some(format!("{} is executing (parameter busy_goal = reject): cancel it first", busy.unwrap_or_default()))
                     }
                     Ok(_) => p.cannot_execute(&params),
                 };
@@ -1161,27 +1359,30 @@ pub async fn run() -> Result<(), NodeError> {
                     p.bring_to_rest(&params, &mut js).await;
                     continue;
                 }
-                p.begin_goal(executing, request, goal.mpc, &params, &mut js).await;
+                p.begin_goal(executing, request, goal.mpc, &params);
             }
             r = server.receive_cancel_request() => {
                 let Ok(cancel) = r else { continue };
                 let waiting = p.waiting.as_ref().map(|w| w.handle.goal_id()).filter(|id| cancel.contains_goal(id));
                 let mine = p.goal.as_ref().map(|(h, _)| h.goal_id()).filter(|id| cancel.contains_goal(id));
-                let ids: Vec<_> = waiting.into_iter().chain(mine).collect();
+                let solving = p.solving.as_ref().and_then(|s| match &s.asker { Asker::Goal(h) => Some(h.goal_id()), Asker::Service(..) => None }).filter(|id| cancel.contains_goal(id));
+                let ids: Vec<_> = waiting.into_iter().chain(mine).chain(solving).collect();
                 if let Err(e) = server.respond_to_cancel_requests(&cancel, ids.into_iter()).await {
                     p.log.warn(&format!("could not answer a cancel request: {e:?}"));
                 }
                 if waiting.is_some() {
                     p.end_waiting(GoalEndStatus::Canceled, end_reason::CANCELED, "canceled before the arm came to rest: nothing was planned");
                 }
+                if solving.is_some() {
+                    p.drop_solving(GoalEndStatus::Canceled, end_reason::CANCELED, "canceled while its plan was being solved: nothing of it ran");
+                }
                 if mine.is_some() && p.goal.as_ref().is_some_and(|(_, e)| e.ending().is_none()) {
                     let params = p.rn.params();
-                    if let Err(e) = p.stop(end_reason::CANCELED, &params, &mut js).await {
+                    if p.stop(end_reason::CANCELED, &params, &mut js).await.is_err() {
                         // The cancel was accepted: the goal ends canceled, its plan running on
-                        // to its own end.
-                        p.log.error(&format!("cancel: no controlled end ({e}); the plan runs on to its end"));
+                        // to its own end (said by `stop`).
                         let t = p.arm.map_or(0.0, |a| a.stamp);
-                        if let Some((_, x)) = p.goal.as_mut() {
+                        if let Some((_, x)) = p.goal.as_mut().filter(|(_, x)| x.ending().is_none()) {
                             x.cut(end_reason::CANCELED, t, None);
                         }
                     }
@@ -1191,27 +1392,33 @@ pub async fn run() -> Result<(), NodeError> {
                 let Ok((id, _)) = r else { continue };
                 let params = p.rn.params();
                 p.end_waiting(GoalEndStatus::Aborted, end_reason::STOPPED, "stopped through ~/stop before the arm came to rest: nothing was planned");
+                p.drop_solving(GoalEndStatus::Aborted, end_reason::STOPPED, "stopped through ~/stop while its plan was being solved");
                 let already = p.goal.as_ref().and_then(|(_, e)| e.ending());
-                let reply = match already {
-                    Some(reason) => TriggerResponse { success: true, message: format!("already ending ({reason})") },
-                    None => match p.stop(end_reason::STOPPED, &params, &mut js).await {
-                        Ok(m) => TriggerResponse { success: true, message: m },
-                        Err(e) => TriggerResponse { success: false, message: e },
+                // Answered once the stop is taken, before its controlled end is solved: the
+                // plan in force runs until that end takes over.
+                let (reply, work) = match already {
+                    Some(reason) => (TriggerResponse { success: true, message: format!("already ending ({reason})") }, None),
+                    None => match p.take_stop(end_reason::STOPPED, &params) {
+                        Ok(t) => (TriggerResponse { success: true, message: t.answer }, t.work),
+                        Err(e) => (TriggerResponse { success: false, message: e }, None),
                     },
                 };
                 if let Err(e) = stop_server.async_send_response(id, reply).await {
                     p.log.warn(&format!("could not answer ~/stop: {e:?}"));
                 }
+                let _ = p.finish_stop(work, end_reason::STOPPED, &params, &mut js).await;
             }
             Some(r) = requests.next() => {
                 let (id, req) = match r {
                     Ok(x) => x,
                     Err(e) => { p.log.warn(&format!("bad service request: {e:?}")); continue; }
                 };
-                let reply = p.serve_plan(&req, &mut js).await;
-                if let Err(e) = plan_server.async_send_response(id, reply).await {
-                    p.log.warn(&format!("could not send the reply: {e:?}"));
-                }
+                p.serve_plan(id, req);
+            }
+        }
+        for (id, reply) in std::mem::take(&mut p.replies) {
+            if let Err(e) = plan_server.async_send_response(id, reply).await {
+                p.log.warn(&format!("could not send the reply: {e:?}"));
             }
         }
     }

@@ -45,10 +45,15 @@ fn arbitration(p: &PlantBridgeParams) -> Arbitration {
 }
 
 pub async fn run() -> Result<(), NodeError> {
+    // Before the DDS participant: its threads (rustdds's event loop and discovery, which
+    // carry every sample of the loop) inherit the scheduling policy, priority and CPU set.
+    let refused = RosNode::<PlantBridgeParams>::preload("plant_bridge", "/pe_arm")
+        .map(|p| p.realtime.apply())
+        .unwrap_or_default();
     let rn = RosNode::<PlantBridgeParams>::start("plant_bridge", "/pe_arm")
         .map_err(NodeError::Config)?;
     let params = rn.params();
-    for refused in params.realtime.apply() {
+    for refused in refused {
         rn.logger.warn(&refused);
     }
     let dt = 1.0 / params.rate;
