@@ -133,7 +133,7 @@ impl Preset {
 
     /// Parses and validates preset YAML.
     pub fn from_yaml(text: &str) -> Result<Self, ParamError> {
-        let p: Self = serde_yaml::from_str(text).map_err(|e| ParamError::Parse {
+        let p: Self = yaml_serde::from_str(text).map_err(|e| ParamError::Parse {
             what: "preset".into(),
             message: e.to_string(),
         })?;

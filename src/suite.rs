@@ -23,9 +23,9 @@ pub struct SuiteBlock {
     pub safety: Option<SafetyConfig>,
 }
 
-fn leaves(prefix: &str, v: &serde_yaml::Value, out: &mut BTreeMap<String, serde_yaml::Value>) {
+fn leaves(prefix: &str, v: &yaml_serde::Value, out: &mut BTreeMap<String, yaml_serde::Value>) {
     match v {
-        serde_yaml::Value::Mapping(m) => {
+        yaml_serde::Value::Mapping(m) => {
             for (k, v) in m {
                 let k = k.as_str().unwrap_or("?");
                 let key = if prefix.is_empty() {
@@ -42,7 +42,7 @@ fn leaves(prefix: &str, v: &serde_yaml::Value, out: &mut BTreeMap<String, serde_
     }
 }
 
-fn same(a: &serde_yaml::Value, b: &serde_yaml::Value) -> bool {
+fn same(a: &yaml_serde::Value, b: &yaml_serde::Value) -> bool {
     match (a.as_f64(), b.as_f64()) {
         (Some(x), Some(y)) => (x - y).abs() <= 1e-12 * x.abs().max(y.abs()).max(1.0),
         _ => a == b,
@@ -71,8 +71,8 @@ impl SuiteBlock {
     pub fn differences(&self, other: &Self) -> Vec<String> {
         let flat = |b: &Self| {
             let mut m = BTreeMap::new();
-            let mut v = serde_yaml::to_value(b).unwrap_or(serde_yaml::Value::Null);
-            if let serde_yaml::Value::Mapping(map) = &mut v {
+            let mut v = yaml_serde::to_value(b).unwrap_or(yaml_serde::Value::Null);
+            if let yaml_serde::Value::Mapping(map) = &mut v {
                 if b.motor_limit.is_none()
                     || other.motor_limit.is_none()
                     || self.motor_limit.is_none()
@@ -85,9 +85,9 @@ impl SuiteBlock {
             m
         };
         let (here, there) = (flat(self), flat(other));
-        let show = |v: Option<&serde_yaml::Value>| {
+        let show = |v: Option<&yaml_serde::Value>| {
             v.map_or("(none)".to_string(), |v| {
-                serde_yaml::to_string(v)
+                yaml_serde::to_string(v)
                     .unwrap_or_default()
                     .trim()
                     .to_string()

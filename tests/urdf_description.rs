@@ -7,7 +7,7 @@ use pe_hybrid::urdf::{arm_urdf, JointLimits, BASE_FRAME, LINK_FRAME};
 fn shipped_model() -> ModelParams {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/params/model.yaml"))
         .expect("params/model.yaml");
-    serde_yaml::from_str(&text).expect("params/model.yaml parses as the model")
+    yaml_serde::from_str(&text).expect("params/model.yaml parses as the model")
 }
 
 #[test]

@@ -69,11 +69,87 @@ pub fn execute_task_action_type() -> ros2_client::ActionTypeName {
     ros2_client::ActionTypeName::new("pe_hybrid_msgs", "ExecuteTask")
 }
 
-/// Why an execution ended ([`ExecuteTaskResult::end_reason`]).
+/// Why an execution ended: [`ExecuteTaskResult::end_reason`] holds its name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EndReason {
+    Completed,
+    Canceled,
+    Stopped,
+    Preempted,
+    Aborted,
+}
+
+impl EndReason {
+    /// The name the result carries.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Self::Completed => "completed",
+            Self::Canceled => "canceled",
+            Self::Stopped => "stopped",
+            Self::Preempted => "preempted",
+            Self::Aborted => "aborted",
+        }
+    }
+}
+
+impl std::fmt::Display for EndReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl From<EndReason> for String {
+    fn from(r: EndReason) -> String {
+        r.as_str().to_string()
+    }
+}
+
+/// The names of [`EndReason`], as a client compares [`ExecuteTaskResult::end_reason`].
 pub mod end_reason {
-    pub const COMPLETED: &str = "completed";
-    pub const CANCELED: &str = "canceled";
-    pub const STOPPED: &str = "stopped";
-    pub const PREEMPTED: &str = "preempted";
-    pub const ABORTED: &str = "aborted";
+    use super::EndReason;
+    pub const COMPLETED: &str = EndReason::Completed.as_str();
+    pub const CANCELED: &str = EndReason::Canceled.as_str();
+    pub const STOPPED: &str = EndReason::Stopped.as_str();
+    pub const PREEMPTED: &str = EndReason::Preempted.as_str();
+    pub const ABORTED: &str = EndReason::Aborted.as_str();
+}
+
+/// The phase of an execution, as [`ExecuteTaskFeedback::phase`] names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ExecutionPhase {
+    /// A goal waits for the arm to come to rest before it is planned.
+    WaitingForRest,
+    LeadIn,
+    Tracking,
+    /// The plan's own controlled end.
+    End,
+    /// Holding the plan's last state.
+    Hold,
+    /// A controlled end after a cancel, a stop or a preemption.
+    Stopping,
+    /// The plans are over; waiting for the arm to settle.
+    Settling,
+    Done,
+}
+
+impl ExecutionPhase {
+    /// The name the feedback carries.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Self::WaitingForRest => "waiting_for_rest",
+            Self::LeadIn => "lead_in",
+            Self::Tracking => "tracking",
+            Self::End => "end",
+            Self::Hold => "hold",
+            Self::Stopping => "stopping",
+            Self::Settling => "settling",
+            Self::Done => "done",
+        }
+    }
+}
+
+impl From<ExecutionPhase> for String {
+    fn from(p: ExecutionPhase) -> String {
+        p.as_str().to_string()
+    }
 }

@@ -12,7 +12,8 @@ pub mod pe;
 pub mod standard;
 
 pub use execute_task::{
-    end_reason, execute_task_action_type, ExecuteTaskFeedback, ExecuteTaskGoal, ExecuteTaskResult,
+    end_reason, execute_task_action_type, EndReason, ExecuteTaskFeedback, ExecuteTaskGoal,
+    ExecuteTaskResult, ExecutionPhase,
 };
 pub use motion::{
     JointTrajectory, JointTrajectoryControllerState, JointTrajectoryPoint, TFMessage,

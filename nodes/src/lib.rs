@@ -4,6 +4,7 @@
 //! - [`ros`]: the ROS plumbing every node shares.
 
 pub mod bag;
+pub mod cli;
 pub mod convert;
 pub mod emulator;
 #[doc(hidden)]

@@ -204,13 +204,13 @@ impl Calibration {
     /// the top) or a ROS 2 parameter file whose node entry has it under `hardware:`, as
     /// `params/hardware.yaml` does.
     pub fn from_yaml(text: &str) -> Result<Self, ParamError> {
-        let parse = |v: serde_yaml::Value| -> Result<Self, ParamError> {
-            serde_yaml::from_value(v).map_err(|e| ParamError::Parse {
+        let parse = |v: yaml_serde::Value| -> Result<Self, ParamError> {
+            yaml_serde::from_value(v).map_err(|e| ParamError::Parse {
                 what: "hardware calibration".into(),
                 message: e.to_string(),
             })
         };
-        let doc: serde_yaml::Value = serde_yaml::from_str(text).map_err(|e| ParamError::Parse {
+        let doc: yaml_serde::Value = yaml_serde::from_str(text).map_err(|e| ParamError::Parse {
             what: "hardware calibration".into(),
             message: e.to_string(),
         })?;

@@ -304,7 +304,7 @@ impl Default for ModelParams {
 impl ModelParams {
     /// Parses YAML text and validates it.
     pub fn from_yaml(text: &str) -> Result<Self, ParamError> {
-        let p: Self = serde_yaml::from_str(text).map_err(|e| ParamError::Parse {
+        let p: Self = yaml_serde::from_str(text).map_err(|e| ParamError::Parse {
             what: "model parameters".into(),
             message: e.to_string(),
         })?;

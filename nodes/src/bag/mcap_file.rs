@@ -281,7 +281,7 @@ fn topic_of(c: &mcap::Channel<'_>) -> TopicInfo {
         offered_qos: c
             .metadata
             .get("offered_qos_profiles")
-            .map(|s| OfferedQos::list_from_yaml(&serde_yaml::Value::String(s.clone())))
+            .map(|s| OfferedQos::list_from_yaml(&yaml_serde::Value::String(s.clone())))
             .unwrap_or_default(),
         type_hash: c
             .metadata

@@ -39,7 +39,7 @@ pub struct BagMetadata {
     #[serde(default)]
     pub files: Vec<FileMetadata>,
     #[serde(default)]
-    pub custom_data: Option<serde_yaml::Mapping>,
+    pub custom_data: Option<yaml_serde::Mapping>,
     #[serde(default)]
     pub ros_distro: String,
 }
@@ -58,7 +58,7 @@ pub struct TopicMetadata {
     pub serialization_format: String,
     /// Version 9: a list of profiles; version 8 and older: the same list as one YAML string.
     #[serde(default)]
-    pub offered_qos_profiles: serde_yaml::Value,
+    pub offered_qos_profiles: yaml_serde::Value,
     #[serde(default)]
     pub type_description_hash: String,
 }
@@ -73,11 +73,11 @@ pub struct FileMetadata {
 
 impl MetadataFile {
     pub fn to_yaml(&self) -> String {
-        serde_yaml::to_string(self).expect("plain data serializes")
+        yaml_serde::to_string(self).expect("plain data serializes")
     }
 
     pub fn from_yaml(text: &str) -> Result<Self, String> {
-        serde_yaml::from_str(text).map_err(|e| e.to_string())
+        yaml_serde::from_str(text).map_err(|e| e.to_string())
     }
 }
 
@@ -94,14 +94,14 @@ const INFINITE: (u64, u64) = (9_223_372_036, 854_775_807);
 
 impl OfferedQos {
     /// The profile as a version 9 YAML mapping.
-    pub fn to_yaml(&self) -> serde_yaml::Value {
+    pub fn to_yaml(&self) -> yaml_serde::Value {
         let duration = |(sec, nsec): (u64, u64)| {
-            let mut m = serde_yaml::Mapping::new();
+            let mut m = yaml_serde::Mapping::new();
             m.insert("sec".into(), sec.into());
             m.insert("nsec".into(), nsec.into());
-            serde_yaml::Value::Mapping(m)
+            yaml_serde::Value::Mapping(m)
         };
-        let mut m = serde_yaml::Mapping::new();
+        let mut m = yaml_serde::Mapping::new();
         m.insert("history".into(), "keep_last".into());
         m.insert("depth".into(), u64::from(self.depth).into());
         m.insert(
@@ -127,16 +127,16 @@ impl OfferedQos {
         m.insert("liveliness".into(), "automatic".into());
         m.insert("liveliness_lease_duration".into(), duration(INFINITE));
         m.insert("avoid_ros_namespace_conventions".into(), false.into());
-        serde_yaml::Value::Mapping(m)
+        yaml_serde::Value::Mapping(m)
     }
 
     /// Reads a profile written by [`Self::to_yaml`] or by rosbag2 (version 9 names, or the
     /// numeric enums of version 8); `None` if it is not a mapping.
-    pub fn from_yaml(v: &serde_yaml::Value) -> Option<Self> {
+    pub fn from_yaml(v: &yaml_serde::Value) -> Option<Self> {
         let m = v.as_mapping()?;
         let word = |k: &str| {
             m.get(k).map(|v| match v {
-                serde_yaml::Value::Number(n) => n.to_string(),
+                yaml_serde::Value::Number(n) => n.to_string(),
                 other => other.as_str().unwrap_or("").to_string(),
             })
         };
@@ -148,11 +148,11 @@ impl OfferedQos {
     }
 
     /// The profiles of a topic's `offered_qos_profiles` (list, or YAML text of a list).
-    pub fn list_from_yaml(v: &serde_yaml::Value) -> Vec<Self> {
+    pub fn list_from_yaml(v: &yaml_serde::Value) -> Vec<Self> {
         let parsed;
         let list = match v {
-            serde_yaml::Value::String(s) => {
-                parsed = serde_yaml::from_str::<serde_yaml::Value>(s).unwrap_or_default();
+            yaml_serde::Value::String(s) => {
+                parsed = yaml_serde::from_str::<yaml_serde::Value>(s).unwrap_or_default();
                 &parsed
             }
             other => other,
@@ -165,8 +165,8 @@ impl OfferedQos {
     /// A list of profiles as the YAML text rosbag2 puts in MCAP channel metadata and in the
     /// sqlite3 `topics` table.
     pub fn list_to_yaml_text(list: &[Self]) -> String {
-        let v = serde_yaml::Value::Sequence(list.iter().map(Self::to_yaml).collect());
-        serde_yaml::to_string(&v)
+        let v = yaml_serde::Value::Sequence(list.iter().map(Self::to_yaml).collect());
+        yaml_serde::to_string(&v)
             .expect("plain data")
             .trim_end()
             .to_string()
@@ -184,11 +184,11 @@ mod tests {
             transient_local: true,
             depth: 1,
         };
-        let list = serde_yaml::Value::Sequence(vec![q.to_yaml()]);
+        let list = yaml_serde::Value::Sequence(vec![q.to_yaml()]);
         assert_eq!(OfferedQos::list_from_yaml(&list), [q]);
-        let text = serde_yaml::Value::String(OfferedQos::list_to_yaml_text(&[q]));
+        let text = yaml_serde::Value::String(OfferedQos::list_to_yaml_text(&[q]));
         assert_eq!(OfferedQos::list_from_yaml(&text), [q]);
-        let v8 = serde_yaml::Value::String(
+        let v8 = yaml_serde::Value::String(
             "- history: 3\n  depth: 0\n  reliability: 2\n  durability: 2\n".into(),
         );
         assert_eq!(

@@ -71,7 +71,8 @@ pub fn chain(e: &(dyn std::error::Error + 'static)) -> String {
 }
 
 /// The storage plugin of a bag.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Storage {
     Mcap,
     Sqlite3,

@@ -228,7 +228,7 @@ pub fn read(path: &Path) -> Result<FileContents, BagError> {
             name,
             definition: defs.get(&ty).cloned().unwrap_or_default(),
             type_name: ty,
-            offered_qos: OfferedQos::list_from_yaml(&serde_yaml::Value::String(qos)),
+            offered_qos: OfferedQos::list_from_yaml(&yaml_serde::Value::String(qos)),
             type_hash: hash,
         });
     }

@@ -300,7 +300,7 @@ pub fn describe(
                         name: t.name.clone(),
                         type_name: t.type_name.clone(),
                         serialization_format: "cdr".into(),
-                        offered_qos_profiles: serde_yaml::Value::Sequence(
+                        offered_qos_profiles: yaml_serde::Value::Sequence(
                             t.offered_qos.iter().map(OfferedQos::to_yaml).collect(),
                         ),
                         type_description_hash: t.type_hash.clone(),

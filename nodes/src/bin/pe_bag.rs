@@ -184,7 +184,10 @@ fn plot_bag(bag: &Path, output: Option<PathBuf>) -> Result<(), NodeError> {
 
 fn main() -> std::process::ExitCode {
     let (own, ros_args) = RosArgs::split(std::env::args().collect());
-    let cli = Cli::parse_from(own);
+    let cli = match pe_hybrid_nodes::cli::parse::<Cli>(own) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
     run_main(|| async move {
         match cli.command {
             Command::Info { bag, json } => info(&bag, json),

@@ -473,62 +473,27 @@ fn setup(cli: &Cli) -> Result<Setup, Failure> {
 /// the handlers are installed.
 #[cfg(unix)]
 fn install_signals(controls: &Controls) -> Result<(), Failure> {
+    use signal_hook::consts::{SIGINT, SIGTERM, SIGUSR1, SIGUSR2};
+    let failed = |e: std::io::Error| Failure {
+        message: format!("cannot install signal handlers: {e}"),
+        code: 1,
+    };
+    let mut signals =
+        signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGUSR1, SIGUSR2]).map_err(failed)?;
     let controls = controls.clone();
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        let rt = match tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()
-        {
-            Ok(rt) => rt,
-            Err(e) => {
-                let _ = ready_tx.send(Err(e.to_string()));
-                return;
-            }
-        };
-        rt.block_on(async move {
-            use tokio::signal::unix::{signal, SignalKind};
-            let kinds = [
-                SignalKind::interrupt(),
-                SignalKind::terminate(),
-                SignalKind::user_defined1(),
-                SignalKind::user_defined2(),
-            ];
-            let mut streams = Vec::with_capacity(kinds.len());
-            for kind in kinds {
-                match signal(kind) {
-                    Ok(s) => streams.push(s),
-                    Err(e) => {
-                        let _ = ready_tx.send(Err(e.to_string()));
-                        return;
-                    }
+    std::thread::Builder::new()
+        .name("signals".into())
+        .spawn(move || {
+            for s in signals.forever() {
+                match s {
+                    SIGUSR1 => controls.press_estop(),
+                    SIGUSR2 => controls.release_estop(),
+                    _ => controls.request_stop(),
                 }
             }
-            let _ = ready_tx.send(Ok(()));
-            let [int, term, usr1, usr2] = &mut streams[..] else {
-                return;
-            };
-            loop {
-                tokio::select! {
-                    _ = int.recv() => controls.request_stop(),
-                    _ = term.recv() => controls.request_stop(),
-                    _ = usr1.recv() => controls.press_estop(),
-                    _ = usr2.recv() => controls.release_estop(),
-                }
-            }
-        });
-    });
-    match ready_rx.recv() {
-        Ok(Ok(())) => Ok(()),
-        Ok(Err(e)) => Err(Failure {
-            message: format!("cannot install signal handlers: {e}"),
-            code: 1,
-        }),
-        Err(_) => Err(Failure {
-            message: "cannot install signal handlers".into(),
-            code: 1,
-        }),
-    }
+        })
+        .map_err(failed)?;
+    Ok(())
 }
 
 #[cfg(not(unix))]
@@ -615,29 +580,9 @@ fn main() -> ExitCode {
     // Started by a launch file as a node, it gets `--ros-args ...` after its own flags: the
     // emulator is no ROS node, so those are ignored.
     let argv: Vec<String> = std::env::args().take_while(|a| a != "--ros-args").collect();
-    let cli = match Cli::try_parse_from(argv) {
+    let cli = match pe_hybrid_nodes::cli::parse::<Cli>(argv) {
         Ok(cli) => cli,
-        Err(e) => {
-            use clap::error::ErrorKind;
-            if matches!(
-                e.kind(),
-                ErrorKind::DisplayHelp
-                    | ErrorKind::DisplayVersion
-                    | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
-            ) {
-                let _ = e.print();
-                return ExitCode::SUCCESS;
-            }
-            // One line: clap's first line names the argument (or, ending in ':', the next does).
-            let text = e.render().to_string();
-            let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty());
-            let first = lines.next().unwrap_or("error: bad arguments");
-            match lines.next() {
-                Some(next) if first.ends_with(':') => eprintln!("{first} {next}"),
-                _ => eprintln!("{first}"),
-            }
-            return ExitCode::from(2);
-        }
+        Err(code) => return code,
     };
     match run_cli(cli) {
         Ok(()) => ExitCode::SUCCESS,

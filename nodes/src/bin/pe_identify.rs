@@ -83,7 +83,7 @@ fn with_extension(path: &Path, ext: &str) -> PathBuf {
 }
 
 fn model_yaml(id: &Identified, bags: &[PathBuf]) -> Result<String, String> {
-    let body = serde_yaml::to_string(&id.model).map_err(|e| e.to_string())?;
+    let body = yaml_serde::to_string(&id.model).map_err(|e| e.to_string())?;
     let mut head = String::from(
         "# The PE hybrid arm model identified by pe_identify (docs/model.md §10), in\n\
          # params/model.yaml's keys. Load it into every node with model_file (launch model:=).\n",
@@ -281,7 +281,10 @@ fn run(cli: &Cli) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match pe_hybrid_nodes::cli::parse::<Cli>(std::env::args_os()) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
     match run(&cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

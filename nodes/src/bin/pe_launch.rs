@@ -14,7 +14,22 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
-const USAGE: &str = "usage: pe_launch [--print] LAUNCH_FILE [name:=value ...]\n       pe_launch [--print] PACKAGE FILE_NAME [name:=value ...]";
+/// `pe_launch`'s arguments.
+#[derive(clap::Parser, Debug)]
+#[command(
+    name = "pe_launch",
+    about = "Brings the suite up without ROS 2's launch: every node of a launch file as its own process",
+    override_usage = "pe_launch [--print] LAUNCH_FILE [name:=value ...]\n       pe_launch [--print] PACKAGE FILE_NAME [name:=value ...]"
+)]
+struct Cli {
+    /// Print each node's command line and exit.
+    #[arg(long)]
+    print: bool,
+    /// A launch file, or a package and the name of a launch file in its share directory
+    /// (found through AMENT_PREFIX_PATH), then the launch arguments as name:=value.
+    #[arg(required = true, num_args = 1.., value_name = "ARGS", allow_hyphen_values = true)]
+    args: Vec<String>,
+}
 
 /// The launch file the arguments name, and the index of the first launch argument.
 fn launch_path(args: &[String]) -> Result<(PathBuf, usize), String> {
@@ -30,19 +45,11 @@ fn launch_path(args: &[String]) -> Result<(PathBuf, usize), String> {
 }
 
 fn main() -> ExitCode {
-    let mut args: Vec<String> = std::env::args().skip(1).collect();
-    if args.first().is_some_and(|a| a == "--help" || a == "-h") {
-        eprintln!("{USAGE}");
-        return ExitCode::SUCCESS;
-    }
-    let print = args.first().is_some_and(|a| a == "--print");
-    if print {
-        args.remove(0);
-    }
-    if args.is_empty() {
-        eprintln!("{USAGE}");
-        return ExitCode::from(2);
-    }
+    let cli = match pe_hybrid_nodes::cli::parse::<Cli>(std::env::args_os()) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    let (print, args) = (cli.print, cli.args);
     let (path, first_arg) = match launch_path(&args) {
         Ok(p) => p,
         Err(e) => {

@@ -473,12 +473,9 @@ async fn run(cli: Cli, args: RosArgs) -> Result<Outcome, NodeError> {
 fn main() -> std::process::ExitCode {
     // Our own options before --ros-args, ROS arguments after.
     let (own, ros) = RosArgs::split(std::env::args().collect());
-    let cli = match Cli::try_parse_from(&own) {
+    let cli = match pe_hybrid_nodes::cli::parse::<Cli>(&own) {
         Ok(c) => c,
-        Err(e) => {
-            let _ = e.print();
-            return std::process::ExitCode::from(e.exit_code() as u8);
-        }
+        Err(code) => return code,
     };
     let ros = match ros {
         Ok(r) => r,

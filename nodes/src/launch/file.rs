@@ -67,7 +67,7 @@ struct RawParam {
     #[serde(default)]
     name: Option<String>,
     #[serde(default)]
-    value: Option<serde_yaml::Value>,
+    value: Option<yaml_serde::Value>,
     #[serde(default)]
     from: Option<String>,
 }
@@ -89,7 +89,7 @@ struct RawNode {
     #[serde(default)]
     namespace: Option<String>,
     #[serde(default)]
-    respawn: Option<serde_yaml::Value>,
+    respawn: Option<yaml_serde::Value>,
     #[serde(default)]
     param: Vec<RawParam>,
     #[serde(default)]
@@ -99,7 +99,7 @@ struct RawNode {
     #[serde(default)]
     output: Option<String>,
     #[serde(default, rename = "if")]
-    condition: Option<serde_yaml::Value>,
+    condition: Option<yaml_serde::Value>,
 }
 
 /// One node to start.
@@ -121,10 +121,10 @@ pub struct LaunchFile {
     pub args: BTreeMap<String, String>,
 }
 
-fn scalar(v: &serde_yaml::Value) -> String {
+fn scalar(v: &yaml_serde::Value) -> String {
     match v {
-        serde_yaml::Value::String(s) => s.clone(),
-        other => serde_yaml::to_string(other)
+        yaml_serde::Value::String(s) => s.clone(),
+        other => yaml_serde::to_string(other)
             .unwrap_or_default()
             .trim()
             .to_string(),
@@ -179,7 +179,7 @@ impl LaunchFile {
         overrides: &BTreeMap<String, String>,
         share: &Path,
     ) -> Result<Self, String> {
-        let root: Root = serde_yaml::from_str(text).map_err(|e| e.to_string())?;
+        let root: Root = yaml_serde::from_str(text).map_err(|e| e.to_string())?;
         let mut args = BTreeMap::new();
         for e in &root.launch {
             if e.arg.is_some() == e.node.is_some() {

@@ -49,14 +49,15 @@ fn spawn(bin_dir: &Path, spec: &NodeSpec) -> Result<Child, String> {
     Ok(child)
 }
 
+/// Sends the node SIGINT, as Ctrl-C in its terminal would (it then shuts down cleanly).
 fn interrupt(child: &Child) {
-    if let Some(pid) = child.id() {
-        // SAFETY-free: `kill` with SIGINT through the command line tool keeps this crate
-        // free of unsafe code and of a libc dependency.
-        let _ = std::process::Command::new("kill")
-            .args(["-INT", &pid.to_string()])
-            .status();
-    }
+    // A child not yet reaped has an id; one reaped has none and is not signalled, so the
+    // id cannot name a recycled process.
+    let Some(pid) = child.id().and_then(|p| libc::pid_t::try_from(p).ok()) else {
+        return;
+    };
+    // SAFETY: kill(2) takes a pid and a signal number and touches no memory of ours.
+    let _ = unsafe { libc::kill(pid, libc::SIGINT) };
 }
 
 /// Runs every node until `stop` resolves, restarting those marked `respawn`; then stops them

@@ -13,7 +13,9 @@ pub const SETTLED_WITHIN: f64 = 0.1;
 
 /// ... and it is aborted if that has not happened this long after those steps [s].
 pub const SETTLE_TIMEOUT: f64 = 5.0;
-use pe_hybrid_msgs::{end_reason, ExecuteTaskFeedback, ExecuteTaskResult, HybridTrajectory};
+use pe_hybrid_msgs::{
+    EndReason, ExecuteTaskFeedback, ExecuteTaskResult, ExecutionPhase, HybridTrajectory,
+};
 
 /// The scorer's RMS is NaN before the first scored sample; the messages carry 0 then.
 fn finite_or_zero(x: f64) -> f64 {
@@ -39,7 +41,7 @@ pub struct SolveReport {
 struct Ending {
     /// Its plan, or `None` when the running plan was already ending at rest.
     plan: Option<PlannedTrajectory>,
-    reason: &'static str,
+    reason: EndReason,
     /// Plant time the execution was cut short.
     at: f64,
 }
@@ -82,13 +84,13 @@ impl Execution {
     }
 
     /// Whether it has been cut short already.
-    pub fn ending(&self) -> Option<&'static str> {
+    pub fn ending(&self) -> Option<EndReason> {
         self.ending.as_ref().map(|e| e.reason)
     }
 
-    /// Cut short at plant time `at` for `reason` (one of [`end_reason`]); `stop` is the plan
+    /// Cut short at plant time `at` for `reason` ; `stop` is the plan
     /// of the controlled end (`None`: the running plan ends at rest by itself).
-    pub fn cut(&mut self, reason: &'static str, at: f64, stop: Option<PlannedTrajectory>) {
+    pub fn cut(&mut self, reason: EndReason, at: f64, stop: Option<PlannedTrajectory>) {
         self.ending = Some(Ending {
             plan: stop,
             reason,
@@ -160,7 +162,7 @@ impl Execution {
     pub fn feedback(&self) -> ExecuteTaskFeedback {
         let Some((t, theta)) = self.last else {
             return ExecuteTaskFeedback {
-                phase: "lead_in".into(),
+                phase: ExecutionPhase::LeadIn.into(),
                 plan_id: self.plan.plan_id,
                 ..Default::default()
             };
@@ -174,20 +176,24 @@ impl Execution {
         };
         let (phase, theta_ref, progress) = match plan.step_at(t) {
             _ if self.over(t) => (
-                if self.settled(t) { "done" } else { "settling" },
+                if self.settled(t) {
+                    ExecutionPhase::Done
+                } else {
+                    ExecutionPhase::Settling
+                },
                 self.last_plan().states.last().map_or(theta, |x| x[0]),
                 1.0,
             ),
-            None => ("lead_in", theta, 0.0),
+            None => (ExecutionPhase::LeadIn, theta, 0.0),
             Some(s) => {
                 let name = if stopping {
-                    "stopping"
+                    ExecutionPhase::Stopping
                 } else {
                     match s.phase {
-                        Phase::LeadIn => "lead_in",
-                        Phase::Tracking => "tracking",
-                        Phase::End => "end",
-                        Phase::Hold => "hold",
+                        Phase::LeadIn => ExecutionPhase::LeadIn,
+                        Phase::Tracking => ExecutionPhase::Tracking,
+                        Phase::End => ExecutionPhase::End,
+                        Phase::Hold => ExecutionPhase::Hold,
                     }
                 };
                 let r = if std::ptr::eq(plan, &self.plan) {
@@ -221,12 +227,12 @@ impl Execution {
     pub fn result(&self) -> ExecuteTaskResult {
         let s = self.scorer.score();
         let (success, reason, stop_plan_id) = match &self.ending {
-            None => (true, end_reason::COMPLETED, 0),
+            None => (true, EndReason::Completed, 0),
             Some(e) => (false, e.reason, e.plan.as_ref().map_or(0, |p| p.plan_id)),
         };
         let message = match &self.ending {
             None => format!("{}; executed to its end", self.report.message),
-            Some(e) if e.reason == end_reason::PREEMPTED => format!(
+            Some(e) if e.reason == EndReason::Preempted => format!(
                 "{}; preempted at t = {:.3} s: the next goal's plan took over from there",
                 self.report.message, e.at
             ),
@@ -268,7 +274,7 @@ impl Execution {
     pub fn aborted(message: String) -> ExecuteTaskResult {
         ExecuteTaskResult {
             success: false,
-            end_reason: end_reason::ABORTED.into(),
+            end_reason: EndReason::Aborted.into(),
             message,
             ..Default::default()
         }
@@ -332,7 +338,7 @@ mod tests {
         assert!((f.progress - 0.21).abs() < 1e-9, "{}", f.progress);
         // Canceled at 1.5: a 2 s controlled end takes over.
         let (stop, _) = plan(8, 1.5, 200);
-        e.cut(end_reason::CANCELED, 1.5, Some(stop));
+        e.cut(EndReason::Canceled, 1.5, Some(stop));
         e.joint_state(1.6, 3.0, 0.0);
         let f = e.feedback();
         assert_eq!((f.phase.as_str(), f.plan_id), ("stopping", 8));

@@ -19,6 +19,16 @@ use std::path::PathBuf;
 use std::sync::mpsc;
 use std::time::{Duration, Instant, SystemTime};
 
+/// The chunk compression of an MCAP bag.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Compression {
+    /// None (also `compression:=` with no value).
+    #[serde(alias = "")]
+    None,
+    Zstd,
+}
+
 /// The recorder's parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -28,9 +38,9 @@ pub struct RecorderParams {
     /// Topics to record (relative to the namespace, or absolute); empty: all of the suite's.
     pub topics: Vec<String>,
     /// `mcap` or `sqlite3`.
-    pub storage: String,
+    pub storage: Storage,
     /// `none` or `zstd` (MCAP chunk compression).
-    pub compression: String,
+    pub compression: Compression,
     /// Split into a new file after this many bytes (0: never).
     pub max_bag_size: u64,
     /// Split into a new file after this many seconds (0: never).
@@ -44,8 +54,8 @@ impl Default for RecorderParams {
         Self {
             output: String::new(),
             topics: vec![],
-            storage: "mcap".into(),
-            compression: "none".into(),
+            storage: Storage::Mcap,
+            compression: Compression::None,
             max_bag_size: 0,
             max_bag_duration: 0.0,
             progress_period: 10.0,
@@ -55,19 +65,8 @@ impl Default for RecorderParams {
 
 impl NodeParams for RecorderParams {
     fn validate(&self) -> Result<(), String> {
-        let storage =
-            Storage::parse(&self.storage).map_err(|e| format!("parameter `storage`: {e}"))?;
-        match self.compression.as_str() {
-            "none" | "" => {}
-            "zstd" if storage == Storage::Mcap => {}
-            "zstd" => {
-                return Err("parameter `compression` = \"zstd\" needs `storage` = \"mcap\"".into())
-            }
-            other => {
-                return Err(format!(
-                    "parameter `compression` = {other:?} is unknown: use \"none\" or \"zstd\""
-                ))
-            }
+        if self.compression == Compression::Zstd && self.storage != Storage::Mcap {
+            return Err("parameter `compression` = \"zstd\" needs `storage` = \"mcap\"".into());
         }
         for (k, v) in [
             ("max_bag_duration", self.max_bag_duration),
@@ -87,8 +86,8 @@ impl NodeParams for RecorderParams {
 impl RecorderParams {
     fn options(&self) -> BagOptions {
         BagOptions {
-            storage: Storage::parse(&self.storage).unwrap_or(Storage::Mcap),
-            zstd: self.compression == "zstd",
+            storage: self.storage,
+            zstd: self.compression == Compression::Zstd,
             max_bag_size: self.max_bag_size,
             max_bag_duration: self.max_bag_duration,
             ..BagOptions::default()
@@ -237,8 +236,8 @@ pub async fn run() -> Result<(), NodeError> {
         "recording {} topics into {} ({}{})",
         selected.len(),
         dir.display(),
-        params.storage,
-        if params.compression == "zstd" {
+        params.storage.identifier(),
+        if params.compression == Compression::Zstd {
             ", zstd"
         } else {
             ""
@@ -402,49 +401,38 @@ mod tests {
 
     #[test]
     fn bad_parameters_are_named() {
+        use crate::ros::params::load;
         let ok = RecorderParams::default();
         assert!(ok.validate().is_ok());
-        for (p, key) in [
+        // As `-p key:=value` gives them, checked where the node checks them.
+        let with = |sets: &[(&str, &str)]| {
+            let sets: Vec<(String, String)> = sets
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect();
+            load::<RecorderParams>(&[], &sets, "/pe_arm/recorder", "recorder").map(|(p, _)| p)
+        };
+        for (sets, key) in [
+            (&[("storage", "rosbag1")][..], "storage"),
+            (&[("compression", "lz4")][..], "compression"),
             (
-                RecorderParams {
-                    storage: "rosbag1".into(),
-                    ..ok.clone()
-                },
-                "storage",
-            ),
-            (
-                RecorderParams {
-                    compression: "lz4".into(),
-                    ..ok.clone()
-                },
+                &[("storage", "sqlite3"), ("compression", "zstd")][..],
                 "compression",
             ),
-            (
-                RecorderParams {
-                    storage: "sqlite3".into(),
-                    compression: "zstd".into(),
-                    ..ok.clone()
-                },
-                "compression",
-            ),
-            (
-                RecorderParams {
-                    max_bag_duration: -1.0,
-                    ..ok.clone()
-                },
-                "max_bag_duration",
-            ),
-            (
-                RecorderParams {
-                    topics: vec![" ".into()],
-                    ..ok.clone()
-                },
-                "topics",
-            ),
+            (&[("max_bag_duration", "-1.0")][..], "max_bag_duration"),
+            (&[("topics", "[' ']")][..], "topics"),
         ] {
-            let e = p.validate().unwrap_err();
-            assert!(e.contains(key), "{e}");
+            let e = with(sets).unwrap_err().to_string();
+            assert!(e.contains(key), "{sets:?}: {e}");
         }
+        assert_eq!(
+            with(&[("compression", "")]).unwrap().compression,
+            Compression::None
+        );
+        assert_eq!(
+            with(&[("storage", "sqlite3")]).unwrap().storage,
+            Storage::Sqlite3
+        );
         assert!(ok.output_dir().to_string_lossy().starts_with("rosbag2_20"));
     }
 }

@@ -9,9 +9,9 @@
 
 use ros2_client::ParameterValue;
 use serde::{de::DeserializeOwned, Serialize};
-use serde_yaml::{Mapping, Value};
 use std::collections::BTreeMap;
 use std::path::Path;
+use yaml_serde::{Mapping, Value};
 
 /// Parameters by dotted name.
 pub type Flat = BTreeMap<String, Value>;
@@ -34,7 +34,7 @@ pub trait NodeParams:
 pub fn check_runtime_change<P: NodeParams>(old: &P, new: &P) -> Result<(), String> {
     let flat = |p: &P| -> Flat {
         let mut f = Flat::new();
-        flatten("", &serde_yaml::to_value(p).unwrap_or(Value::Null), &mut f);
+        flatten("", &yaml_serde::to_value(p).unwrap_or(Value::Null), &mut f);
         f
     };
     let (a, b) = (flat(old), flat(new));
@@ -88,7 +88,7 @@ pub fn flatten(prefix: &str, value: &Value, out: &mut Flat) {
             for (k, v) in m {
                 let key = match k {
                     Value::String(s) => s.clone(),
-                    other => serde_yaml::to_string(other)
+                    other => yaml_serde::to_string(other)
                         .unwrap_or_default()
                         .trim()
                         .to_string(),
@@ -132,16 +132,24 @@ pub fn defaults<P: NodeParams>() -> Flat {
     let mut flat = Flat::new();
     flatten(
         "",
-        &serde_yaml::to_value(P::default()).expect("params serialize"),
+        &yaml_serde::to_value(P::default()).expect("params serialize"),
         &mut flat,
     );
     flat
 }
 
-/// Builds `P` from flat values, checking every key and value.
+/// Builds `P` from flat values, checking every key and value. A value of the wrong type or
+/// not among a choice's names is refused naming its parameter.
 pub fn build<P: NodeParams>(flat: &Flat) -> Result<P, ParamError> {
-    let p: P =
-        serde_yaml::from_value(unflatten(flat)).map_err(|e| ParamError::Invalid(e.to_string()))?;
+    let p: P = serde_path_to_error::deserialize(unflatten(flat)).map_err(|e| {
+        let key = e.path().to_string();
+        let inner = e.into_inner();
+        if key.is_empty() || key == "." {
+            ParamError::Invalid(inner.to_string())
+        } else {
+            ParamError::Invalid(format!("parameter `{key}`: {inner}"))
+        }
+    })?;
     p.validate().map_err(ParamError::Invalid)?;
     Ok(p)
 }
@@ -185,7 +193,7 @@ pub fn overlay(flat: &mut Flat, key: &str, value: Value, origin: &str) -> Result
             origin: origin.to_string(),
             message: format!(
                 "{} is {}, expected {}",
-                serde_yaml::to_string(&value).unwrap_or_default().trim(),
+                yaml_serde::to_string(&value).unwrap_or_default().trim(),
                 kind(&value),
                 kind(old)
             ),
@@ -207,7 +215,7 @@ pub fn params_file_entries(
         path: path.display().to_string(),
         message,
     };
-    let doc: Value = serde_yaml::from_str(text).map_err(|e| file_err(e.to_string()))?;
+    let doc: Value = yaml_serde::from_str(text).map_err(|e| file_err(e.to_string()))?;
     let top = doc
         .as_mapping()
         .ok_or_else(|| file_err("the top level must be a mapping of node names".into()))?;
@@ -327,7 +335,7 @@ pub fn load<P: NodeParams>(
             model_file = Some((raw.clone(), " (from -p)".into()));
             continue;
         }
-        let v: Value = serde_yaml::from_str(raw).unwrap_or(Value::String(raw.clone()));
+        let v: Value = yaml_serde::from_str(raw).unwrap_or(Value::String(raw.clone()));
         let mut leaves = Flat::new();
         flatten(k, &v, &mut leaves);
         for (lk, lv) in leaves {
@@ -347,7 +355,7 @@ pub fn load<P: NodeParams>(
         let mut leaves = Flat::new();
         flatten(
             "model",
-            &serde_yaml::to_value(model).expect("a model serializes"),
+            &yaml_serde::to_value(model).expect("a model serializes"),
             &mut leaves,
         );
         if let Some((k, _)) = overrides.iter().find(|(k, _)| k.starts_with("model.")) {
@@ -374,7 +382,7 @@ fn value_text(v: &Value) -> String {
     match v {
         Value::String(s) => s.clone(),
         Value::Null => String::new(),
-        other => serde_yaml::to_string(other)
+        other => yaml_serde::to_string(other)
             .unwrap_or_default()
             .trim()
             .to_string(),

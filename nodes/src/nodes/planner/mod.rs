@@ -25,6 +25,17 @@ use pe_hybrid_msgs::*;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
+/// What the planner does with a goal that comes while another executes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BusyGoal {
+    /// Refuse it.
+    Reject,
+    /// End the running one as "preempted"; the new plan takes over from where the arm will
+    /// be.
+    Preempt,
+}
+
 /// The planner's parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -44,7 +55,7 @@ pub struct PlannerParams {
     pub phases: PhaseSettings,
     /// A goal that comes while another executes: `reject` it, or `preempt` the running one
     /// (which ends as "preempted", the new plan taking over from where the arm will be).
-    pub busy_goal: String,
+    pub busy_goal: BusyGoal,
     /// Feedback of `~/execute_task` this often [Hz].
     pub feedback_rate: f64,
     /// An execution by receding horizon (a request's `mpc`): the horizon and the iLQG
@@ -62,7 +73,7 @@ impl Default for PlannerParams {
             execute_lead: 0.2,
             state_timeout: 1.0,
             phases: PhaseSettings::default(),
-            busy_goal: "reject".into(),
+            busy_goal: BusyGoal::Reject,
             feedback_rate: 10.0,
             mpc: MpcSettings::default(),
             model: ModelParams::default(),
@@ -106,12 +117,6 @@ impl NodeParams for PlannerParams {
         range("execute_lead", self.execute_lead, 0.0, 10.0)?;
         range("state_timeout", self.state_timeout, 0.0, 60.0)?;
         range("feedback_rate", self.feedback_rate, 0.1, 250.0)?;
-        if !matches!(self.busy_goal.as_str(), "reject" | "preempt") {
-            return Err(format!(
-                "parameter `busy_goal` = {:?} is unknown: use \"reject\" or \"preempt\"",
-                self.busy_goal
-            ));
-        }
         self.mpc
             .validate(self.model.dt)
             .map_err(|e| format!("parameter {e}"))?;

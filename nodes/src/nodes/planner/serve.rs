@@ -437,7 +437,7 @@ impl Planner {
         };
         self.drop_solving(
             GoalEndStatus::Aborted,
-            end_reason::PREEMPTED,
+            EndReason::Preempted,
             &format!("replaced by {who} before its plan was out"),
         );
         let job = self.spawn_solve(request, x0, params);
@@ -454,7 +454,7 @@ impl Planner {
 
     /// Ends the execution being solved, if any, for `why`: its result is dropped when it
     /// comes, and nothing of it runs.
-    fn drop_solving(&mut self, status: GoalEndStatus, reason: &'static str, why: &str) {
+    fn drop_solving(&mut self, status: GoalEndStatus, reason: EndReason, why: &str) {
         let Some(pending) = self.solving.take() else {
             return;
         };
@@ -653,7 +653,7 @@ impl Planner {
     /// answer says what happens), then its controlled end solved and published.
     async fn stop<S, X, E>(
         &mut self,
-        reason: &'static str,
+        reason: EndReason,
         params: &PlannerParams,
         js: &mut S,
     ) -> Result<String, String>
@@ -669,7 +669,7 @@ impl Planner {
     /// controlled end to solve (its plan id chosen now).
     fn take_stop(
         &mut self,
-        reason: &'static str,
+        reason: EndReason,
         params: &PlannerParams,
     ) -> Result<StopTaken, String> {
         let arm = self.arm.ok_or("no joint state from the arm yet")?;
@@ -703,7 +703,7 @@ impl Planner {
         // While it is solved no policy goes out (the MPC ends first: a later policy would
         // replace the controlled end). An execution already in its controlled end keeps its
         // MPC, which runs on to the end.
-        self.end_mpc(reason);
+        self.end_mpc(reason.as_str());
         let id = self.new_id();
         let answer = format!("plan {id} brings the arm to rest from t = {t_s:.3} s");
         Ok(StopTaken {
@@ -714,7 +714,7 @@ impl Planner {
 
     /// The goal cut short with no controlled end: the plan in force runs on to its own end
     /// (or hold), and the goal ends for `reason` then, never as completed.
-    fn no_controlled_end(&mut self, reason: &'static str, t_s: f64, e: String) -> String {
+    fn no_controlled_end(&mut self, reason: EndReason, t_s: f64, e: String) -> String {
         if let Some((_, g)) = self.goal.as_mut() {
             g.cut(reason, t_s, None);
             g.note(&format!("no controlled end could be planned ({e})"));
@@ -734,7 +734,7 @@ impl Planner {
     async fn finish_stop<S, X, E>(
         &mut self,
         work: Option<(u64, StopWork)>,
-        reason: &'static str,
+        reason: EndReason,
         params: &PlannerParams,
         js: &mut S,
     ) -> Result<(), String>
@@ -812,10 +812,10 @@ impl Planner {
         if let Some((h, mut e)) = old {
             let status = match e.ending() {
                 // Already ending (canceled, stopped): it keeps its reason.
-                Some(end_reason::CANCELED) => GoalEndStatus::Canceled,
+                Some(EndReason::Canceled) => GoalEndStatus::Canceled,
                 Some(_) => GoalEndStatus::Aborted,
                 None => {
-                    e.cut(end_reason::PREEMPTED, t_s, None);
+                    e.cut(EndReason::Preempted, t_s, None);
                     GoalEndStatus::Aborted
                 }
             };
@@ -996,7 +996,7 @@ impl Planner {
     }
 
     /// Ends the goal waiting for rest, if any, for `why`, with `status`.
-    fn end_waiting(&mut self, status: GoalEndStatus, reason: &str, why: &str) {
+    fn end_waiting(&mut self, status: GoalEndStatus, reason: EndReason, why: &str) {
         if let Some(w) = self.waiting.take() {
             self.log.warn(&format!(
                 "goal {:?} ended before it started: {why}",
@@ -1019,14 +1019,14 @@ impl Planner {
         }
         let t = self.arm.map_or(0.0, |a| a.stamp);
         if e.ending().is_none() {
-            e.cut(end_reason::ABORTED, t, None);
+            e.cut(EndReason::Aborted, t, None);
         }
         e.note(why);
         self.log
             .error(&format!("goal {:?} aborted: {why}", h.goal_id()));
         let mut r = e.result();
         r.success = false;
-        r.end_reason = end_reason::ABORTED.into();
+        r.end_reason = EndReason::Aborted.into();
         send_result(&self.server, h, GoalEndStatus::Aborted, r, self.log.clone());
     }
 
@@ -1047,10 +1047,10 @@ impl Planner {
         let (h, e) = self.goal.take().expect("checked");
         let status = match e.ending() {
             None => GoalEndStatus::Succeeded,
-            Some(end_reason::CANCELED) => GoalEndStatus::Canceled,
+            Some(EndReason::Canceled) => GoalEndStatus::Canceled,
             Some(_) => GoalEndStatus::Aborted,
         };
-        if e.ending() != Some(end_reason::CANCELED) {
+        if e.ending() != Some(EndReason::Canceled) {
             let _ = self
                 .server
                 .publish_feedback(h.clone(), e.feedback())
@@ -1177,7 +1177,7 @@ pub async fn run() -> Result<(), NodeError> {
                 Some((id, o)) => {
                     if p.on_mpc(id, o).await {
                         let params = p.rn.params();
-                        if let Err(e) = p.stop(end_reason::ABORTED, &params, &mut js).await {
+                        if let Err(e) = p.stop(EndReason::Aborted, &params, &mut js).await {
                             p.log.error(&format!("no controlled end after the failed MPC cycle ({e})"));
                         }
                         p.end_mpc("a cycle failed");
@@ -1225,8 +1225,8 @@ pub async fn run() -> Result<(), NodeError> {
                     let why = format!("the plant bridge stopped applying commands ({}: {})", status.mode, status.message);
                     let running = p.goal.is_some() || p.waiting.is_some() || !p.sent.is_empty();
                     p.abort_goal(&why);
-                    p.end_waiting(GoalEndStatus::Aborted, end_reason::ABORTED, &why);
-                    p.drop_solving(GoalEndStatus::Aborted, end_reason::ABORTED, &why);
+                    p.end_waiting(GoalEndStatus::Aborted, EndReason::Aborted, &why);
+                    p.drop_solving(GoalEndStatus::Aborted, EndReason::Aborted, &why);
                     if running {
                         let params = p.rn.params();
                         p.release(&params).await;
@@ -1257,11 +1257,11 @@ pub async fn run() -> Result<(), NodeError> {
                     p.finish_goal_if_over(a.stamp);
                     if p.waiting.as_ref().is_some_and(|w| a.stamp - w.since > REST_WAIT) {
                         let why = format!("the arm did not come to rest within {REST_WAIT} s (it moves with no plan in force): nothing was planned");
-                        p.end_waiting(GoalEndStatus::Aborted, end_reason::ABORTED, &why);
+                        p.end_waiting(GoalEndStatus::Aborted, EndReason::Aborted, &why);
                     } else if p.waiting.is_some() && p.rest.at_rest() {
                         let params = p.rn.params();
                         if let Some(why) = p.cannot_execute(&params) {
-                            p.end_waiting(GoalEndStatus::Aborted, end_reason::ABORTED, &format!("the arm came to rest, but {why}"));
+                            p.end_waiting(GoalEndStatus::Aborted, EndReason::Aborted, &format!("the arm came to rest, but {why}"));
                             continue;
                         }
                         let w = p.waiting.take().expect("checked");
@@ -1281,18 +1281,18 @@ pub async fn run() -> Result<(), NodeError> {
                     p.log.error(&format!("goal {:?} aborted: {why}", h.goal_id()));
                     let mut r = e.result();
                     r.success = false;
-                    r.end_reason = end_reason::ABORTED.into();
+                    r.end_reason = EndReason::Aborted.into();
                     r.message = format!("{}; {why}", r.message);
                     send_result(&server, h, GoalEndStatus::Aborted, r, p.log.clone());
                 } else if lost && p.solving.is_some() {
                     let why = format!("no joint state for {patience:.1} s: the arm's state is unknown");
-                    p.drop_solving(GoalEndStatus::Aborted, end_reason::ABORTED, &why);
+                    p.drop_solving(GoalEndStatus::Aborted, EndReason::Aborted, &why);
                 } else if lost && p.waiting.is_some() {
                     let why = format!("no joint state for {patience:.1} s: the arm's state is unknown, nothing was planned");
-                    p.end_waiting(GoalEndStatus::Aborted, end_reason::ABORTED, &why);
+                    p.end_waiting(GoalEndStatus::Aborted, EndReason::Aborted, &why);
                 } else if let Some(w) = &p.waiting {
                     let f = ExecuteTaskFeedback {
-                        phase: "waiting_for_rest".into(),
+                        phase: ExecutionPhase::WaitingForRest.into(),
                         time: p.arm.map_or(0.0, |a| a.stamp),
                         theta: p.arm.map_or(0.0, |a| a.theta),
                         ..Default::default()
@@ -1303,7 +1303,7 @@ pub async fn run() -> Result<(), NodeError> {
                 } else if let Some((h, e)) = &p.goal {
                     // ros2-client publishes feedback only for goals that are executing, not
                     // for one being canceled.
-                    if e.ending() != Some(end_reason::CANCELED) {
+                    if e.ending() != Some(EndReason::Canceled) {
                         if let Err(err) = server.publish_feedback(h.clone(), e.feedback()).await {
                             p.log.debug(&format!("feedback not published: {err:?}"));
                         }
@@ -1318,7 +1318,7 @@ pub async fn run() -> Result<(), NodeError> {
                 let envelope = p.envelope(&params);
                 let refusal = match interpret(&goal_request(&goal), &params, &envelope) {
                     Err(e) => Some(e),
-                    Ok(_) if params.busy_goal == "reject" && (p.goal.is_some() || p.waiting.is_some() || p.solving.is_some()) => {
+                    Ok(_) if params.busy_goal == super::BusyGoal::Reject && (p.goal.is_some() || p.waiting.is_some() || p.solving.is_some()) => {
                         let busy = p.goal.as_ref().map(|(h, _)| format!("goal {:?}", h.goal_id()))
                             .or(p.waiting.as_ref().map(|w| format!("goal {:?}", w.handle.goal_id())))
                             .or(p.solving.as_ref().map(|s| s.who()));
@@ -1350,7 +1350,7 @@ pub async fn run() -> Result<(), NodeError> {
                     Err(e) => { p.log.error(&format!("goal {gid:?}: could not start it: {e:?}")); continue; }
                 };
                 // A goal waiting for rest is replaced by this one.
-                p.end_waiting(GoalEndStatus::Aborted, end_reason::PREEMPTED, &format!("preempted by goal {gid:?} before the arm came to rest"));
+                p.end_waiting(GoalEndStatus::Aborted, EndReason::Preempted, &format!("preempted by goal {gid:?} before the arm came to rest"));
                 if p.moving_freely() {
                     // Not from a moving arm's stale state: bring it to rest, then plan.
                     p.log.info(&format!("goal {gid:?} waits for the arm to come to rest (at most {REST_WAIT} s)"));
@@ -1371,19 +1371,19 @@ pub async fn run() -> Result<(), NodeError> {
                     p.log.warn(&format!("could not answer a cancel request: {e:?}"));
                 }
                 if waiting.is_some() {
-                    p.end_waiting(GoalEndStatus::Canceled, end_reason::CANCELED, "canceled before the arm came to rest: nothing was planned");
+                    p.end_waiting(GoalEndStatus::Canceled, EndReason::Canceled, "canceled before the arm came to rest: nothing was planned");
                 }
                 if solving.is_some() {
-                    p.drop_solving(GoalEndStatus::Canceled, end_reason::CANCELED, "canceled while its plan was being solved: nothing of it ran");
+                    p.drop_solving(GoalEndStatus::Canceled, EndReason::Canceled, "canceled while its plan was being solved: nothing of it ran");
                 }
                 if mine.is_some() && p.goal.as_ref().is_some_and(|(_, e)| e.ending().is_none()) {
                     let params = p.rn.params();
-                    if p.stop(end_reason::CANCELED, &params, &mut js).await.is_err() {
+                    if p.stop(EndReason::Canceled, &params, &mut js).await.is_err() {
                         // The cancel was accepted: the goal ends canceled, its plan running on
                         // to its own end (said by `stop`).
                         let t = p.arm.map_or(0.0, |a| a.stamp);
                         if let Some((_, x)) = p.goal.as_mut().filter(|(_, x)| x.ending().is_none()) {
-                            x.cut(end_reason::CANCELED, t, None);
+                            x.cut(EndReason::Canceled, t, None);
                         }
                     }
                 }
@@ -1391,14 +1391,14 @@ pub async fn run() -> Result<(), NodeError> {
             Some(r) = stops.next() => {
                 let Ok((id, _)) = r else { continue };
                 let params = p.rn.params();
-                p.end_waiting(GoalEndStatus::Aborted, end_reason::STOPPED, "stopped through ~/stop before the arm came to rest: nothing was planned");
-                p.drop_solving(GoalEndStatus::Aborted, end_reason::STOPPED, "stopped through ~/stop while its plan was being solved");
+                p.end_waiting(GoalEndStatus::Aborted, EndReason::Stopped, "stopped through ~/stop before the arm came to rest: nothing was planned");
+                p.drop_solving(GoalEndStatus::Aborted, EndReason::Stopped, "stopped through ~/stop while its plan was being solved");
                 let already = p.goal.as_ref().and_then(|(_, e)| e.ending());
                 // Answered once the stop is taken, before its controlled end is solved: the
                 // plan in force runs until that end takes over.
                 let (reply, work) = match already {
                     Some(reason) => (TriggerResponse { success: true, message: format!("already ending ({reason})") }, None),
-                    None => match p.take_stop(end_reason::STOPPED, &params) {
+                    None => match p.take_stop(EndReason::Stopped, &params) {
                         Ok(t) => (TriggerResponse { success: true, message: t.answer }, t.work),
                         Err(e) => (TriggerResponse { success: false, message: e }, None),
                     },
@@ -1406,7 +1406,7 @@ pub async fn run() -> Result<(), NodeError> {
                 if let Err(e) = stop_server.async_send_response(id, reply).await {
                     p.log.warn(&format!("could not answer ~/stop: {e:?}"));
                 }
-                let _ = p.finish_stop(work, end_reason::STOPPED, &params, &mut js).await;
+                let _ = p.finish_stop(work, EndReason::Stopped, &params, &mut js).await;
             }
             Some(r) = requests.next() => {
                 let (id, req) = match r {
