@@ -25,6 +25,14 @@ pub fn trajectory_msg(plan: &Plan, plan_id: u64, start: Option<f64>) -> HybridTr
     )
 }
 
+/// The position and velocity of joint `name` in a joint state, when it names the joint and
+/// both are finite.
+pub fn joint_sample(m: &pe_hybrid_msgs::JointState, name: &str) -> Option<(f64, f64)> {
+    let i = m.name.iter().position(|n| n == name)?;
+    let (theta, rate) = (*m.position.get(i)?, *m.velocity.get(i)?);
+    (theta.is_finite() && rate.is_finite()).then_some((theta, rate))
+}
+
 /// A plan of one step at rest at `angle`, starting at `start`, with no feed-forward and no
 /// feedback: it ends at once, so that the controllers drop whatever plan they follow and go
 /// safe (the plant bridge stopped applying commands: no plan of before may act when it is

@@ -58,6 +58,8 @@ pub struct PlannerParams {
     pub busy_goal: BusyGoal,
     /// Feedback of `~/execute_task` this often [Hz].
     pub feedback_rate: f64,
+    /// The joint planned for, as the joint states name it (the plant bridge's `joint_name`).
+    pub joint_name: String,
     /// An execution by receding horizon (a request's `mpc`): the horizon and the iLQG
     /// iterations per cycle (docs/model.md §15).
     pub mpc: MpcSettings,
@@ -75,6 +77,7 @@ impl Default for PlannerParams {
             phases: PhaseSettings::default(),
             busy_goal: BusyGoal::Reject,
             feedback_rate: 10.0,
+            joint_name: crate::topics::JOINT.into(),
             mpc: MpcSettings::default(),
             model: ModelParams::default(),
         }
@@ -117,6 +120,7 @@ impl NodeParams for PlannerParams {
         range("execute_lead", self.execute_lead, 0.0, 10.0)?;
         range("state_timeout", self.state_timeout, 0.0, 60.0)?;
         range("feedback_rate", self.feedback_rate, 0.1, 250.0)?;
+        crate::nodes::control_loop::validate_joint_name(&self.joint_name)?;
         self.mpc
             .validate(self.model.dt)
             .map_err(|e| format!("parameter {e}"))?;
