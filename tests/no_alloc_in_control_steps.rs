@@ -1,19 +1,18 @@
 //! The 250 Hz step allocates nothing, from a sensor packet to a command packet: the board's
 //! datagram decoded and calibrated (`BoardFrontEnd`), the safety layer (`Guard`), both
-//! controllers following a plan (`PamController`, `MotorController`), the command datagram
-//! encoded. Counted with an allocator, as `no_alloc_in_iterations.rs` does for the solver.
+//! controllers' own step following a plan (`ControllerStep` of `PamLaw` and of `MotorLaw`, as
+//! the nodes and the closed loop run them), the command datagram encoded. Counted with an allocator, as `no_alloc_in_iterations.rs` does for the solver.
 
-use pe_hybrid::control::PlannedTrajectory;
-use pe_hybrid::control::{MotorController, MotorSettings, PamController, PamPiGains};
+use pe_hybrid::control::laws::{MotorLaw, PamLaw};
+use pe_hybrid::control::{ControllerStep, MotorSettings, PamPiGains, Sample};
 use pe_hybrid::hardware::frontend::BoardFrontEnd;
 use pe_hybrid::hardware::{Calibration, CommandPacket, SensorPacket};
-use pe_hybrid::model::{HybridDynamics, ModelParams};
+use pe_hybrid::model::ModelParams;
 use pe_hybrid::plan::plan;
 use pe_hybrid::plant::{Command, Plant, SimConfig, SimPlant};
 use pe_hybrid::preset::{Overrides, Preset};
 use pe_hybrid::safety::guard::Arbitration;
 use pe_hybrid::safety::{Guard, SafetyConfig};
-use pe_hybrid::State;
 #[path = "common/counting_alloc.rs"]
 mod counting_alloc;
 use counting_alloc::allocations;
@@ -52,9 +51,10 @@ fn a_control_step_from_sensor_packet_to_command_packet_allocates_nothing() {
             mgl: 16.4808,
         },
     );
-    let dynamics = HybridDynamics::new(&model);
-    let mut pam = PamController::new(&model, PamPiGains::default());
-    let mut motor = MotorController::new(&model, MotorSettings::default()).unwrap();
+    let mut pam = ControllerStep::new(PamLaw::new(&model, PamPiGains::default()));
+    let mut motor = ControllerStep::new(MotorLaw::new(&model, MotorSettings::default()).unwrap());
+    pam.receive(traj.clone());
+    motor.receive(traj);
     let mut applied = Command::SAFE;
     let mut step = |k: u32, guard: &mut Guard| {
         let m = arm.read().unwrap();
@@ -77,21 +77,14 @@ fn a_control_step_from_sensor_packet_to_command_packet_allocates_nothing() {
             guard.activate(now).unwrap();
         }
         let ms = &s.measurement;
-        let st = traj.step_at(ms.time);
-        let pressure = match &st {
-            Some(st) => {
-                let demand = PlannedTrajectory::pam_demand(st, dynamics.beta());
-                pam.next(&demand, ms.theta, ms.pam_torque, model.dt)
-                    .pressure
-            }
-            None => pam.safe().pressure,
+        let sample = Sample {
+            t: ms.time,
+            theta: ms.theta,
+            theta_dot: ms.theta_dot,
+            pam_torque: Some(ms.pam_torque),
         };
-        let torque = motor
-            .next(
-                &State::new(ms.theta, ms.theta_dot, ms.pam_torque),
-                st.as_ref(),
-            )
-            .torque;
+        let pressure = pam.step(&sample).0.pressure;
+        let torque = motor.step(&sample).0.output.torque;
         guard.offer_pressure(pressure, now).unwrap();
         guard.offer_motor(torque, now).unwrap();
         assert!(guard.answered());

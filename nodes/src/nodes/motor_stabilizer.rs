@@ -23,6 +23,8 @@ pub struct MotorStabilizerParams {
     pub stale_periods: u32,
     /// The joint driven, as the joint states name it (the plant bridge's `joint_name`).
     pub joint_name: String,
+    /// `~/controller_state` every this many control steps (5: 50 Hz at 250 Hz; 0: never).
+    pub controller_state_every: u32,
     pub motor: MotorSettings,
     pub model: ModelParams,
 }
@@ -33,6 +35,7 @@ impl Default for MotorStabilizerParams {
             period: 0.004,
             stale_periods: 3,
             joint_name: crate::topics::JOINT.into(),
+            controller_state_every: 5,
             motor: MotorSettings::default(),
             model: ModelParams::default(),
         }
@@ -82,6 +85,9 @@ impl ControllerParams for MotorStabilizerParams {
     }
     fn joint_name(&self) -> &str {
         &self.joint_name
+    }
+    fn controller_state_every(&self) -> u32 {
+        self.controller_state_every
     }
 }
 

@@ -42,9 +42,6 @@ impl<M> Default for Outbox<M> {
     }
 }
 
-/// `~/controller_state` every this many control steps (50 Hz at 250 Hz).
-pub const CONTROLLER_STATE_EVERY: u64 = 5;
-
 /// One controller node's loop.
 pub struct LoopCore<L: ControlLaw> {
     step: ControllerStep<L::Core>,
@@ -233,8 +230,9 @@ impl<L: ControlLaw> LoopCore<L> {
         }
         let out = self.step.command(&sample);
         let cmd = L::message(m.header.clone(), &out);
-        if L::CONTROLLER_STATE {
-            if self.steps.is_multiple_of(CONTROLLER_STATE_EVERY) {
+        let every = u64::from(self.params.controller_state_every());
+        if L::CONTROLLER_STATE && every > 0 {
+            if self.steps.is_multiple_of(every) {
                 self.out.controller_state = L::controller_state(&sample, self.step.current(), &cmd);
             }
             self.steps += 1;

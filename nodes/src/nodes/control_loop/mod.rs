@@ -89,6 +89,10 @@ pub trait ControllerParams: NodeParams {
     fn suite(&self) -> SuiteBlock;
     /// The joint this controller drives, as the joint states name it.
     fn joint_name(&self) -> &str;
+    /// `~/controller_state` every this many steps, for a law that publishes it (0: never).
+    fn controller_state_every(&self) -> u32 {
+        0
+    }
 }
 
 /// Runs a controller node until SIGINT/SIGTERM.
