@@ -178,25 +178,58 @@ fn wait_for(
     what: &str,
     pred: impl Fn(&Value) -> bool,
 ) -> Value {
+    seen_within(rx, within, pred)
+        .unwrap_or_else(|| panic!("no diagnostic `{what}` within {within:?}"))
+}
+
+/// The first diagnostic `pred` accepts within `within`, if one comes.
+fn seen_within(
+    rx: &mpsc::Receiver<Value>,
+    within: Duration,
+    pred: impl Fn(&Value) -> bool,
+) -> Option<Value> {
     let end = Instant::now() + within;
     while let Some(left) = end.checked_duration_since(Instant::now()) {
         if let Ok(v) = rx.recv_timeout(left) {
             if pred(&v) {
-                return v;
+                return Some(v);
             }
         }
     }
-    panic!("no diagnostic `{what}` within {within:?}");
+    None
+}
+
+/// As [`wait_for`], but a failure shows the last lines of every node's log in `logs`.
+fn wait_for_logged(
+    rx: &mpsc::Receiver<Value>,
+    within: Duration,
+    what: &str,
+    logs: &std::path::Path,
+    pred: impl Fn(&Value) -> bool,
+) -> Value {
+    seen_within(rx, within, pred).unwrap_or_else(|| {
+        let mut text = String::new();
+        for e in std::fs::read_dir(logs).into_iter().flatten().flatten() {
+            let log = std::fs::read_to_string(e.path()).unwrap_or_default();
+            let lines: Vec<&str> = log.lines().collect();
+            text += &format!(
+                "--- {}\n{}\n",
+                e.path().display(),
+                lines[lines.len().saturating_sub(15)..].join("\n")
+            );
+        }
+        panic!("no diagnostic `{what}` within {within:?}; the nodes' logs:\n{text}")
+    })
 }
 
 #[test]
 #[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
 fn a_killed_controller_makes_the_arm_go_safe_and_the_loop_resumes_after_restart() {
-    let mut suite = Suite::start(
-        33,
-        false,
-        &["plant_bridge", "pam_converter", "motor_stabilizer"],
-    );
+    let logs = tempfile::tempdir().unwrap();
+    let mut suite = Suite::start_logged(33, false, logs.path());
+    for n in ["plant_bridge", "pam_converter", "motor_stabilizer"] {
+        suite.spawn(n);
+    }
     let (watcher, rx) = watch(33);
     let plant = |v: &Value, msg: &str| {
         v["name"] == "/pe_arm/plant_bridge"
@@ -215,12 +248,18 @@ fn a_killed_controller_makes_the_arm_go_safe_and_the_loop_resumes_after_restart(
     });
     // And the other way round: the plant goes away, the controllers go safe and say so.
     suite.kill("plant_bridge");
-    wait_for(&rx, Duration::from_secs(10), "converter blind", |v| {
-        v["name"] == "/pe_arm/pam_converter"
-            && v["message"]
-                .as_str()
-                .is_some_and(|m| m.contains("no joint state"))
-    });
+    wait_for_logged(
+        &rx,
+        Duration::from_secs(10),
+        "converter blind",
+        logs.path(),
+        |v| {
+            v["name"] == "/pe_arm/pam_converter"
+                && v["message"]
+                    .as_str()
+                    .is_some_and(|m| m.contains("no joint state"))
+        },
+    );
     suite.spawn("plant_bridge");
     // A fresh watcher: a subscriber that had matched the killed bridge's participant does
     // not always match its successor's /diagnostics writer (rustdds; docs/known-limits.md).
