@@ -8,27 +8,16 @@
 
 #[path = "common/netns.rs"]
 mod netns;
-use std::path::PathBuf;
-use std::process::{Command, Stdio};
+#[path = "common/node.rs"]
+mod node;
+
+use std::process::Command;
 use std::time::Duration;
 
 fn main() {
     let seconds = netns::seconds_in_loopback_netns(20.0);
-    let params = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../params/pe_arm.yaml");
     let stats = std::env::temp_dir().join(format!("pe_hybrid_loop_{}.json", std::process::id()));
-    let node = |exe: &str, extra: &[String]| {
-        Command::new(exe)
-            .env("ROS_DOMAIN_ID", "61")
-            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-            .arg("--ros-args")
-            .arg("--params-file")
-            .arg(&params)
-            .args(extra)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("node starts")
-    };
+    let node = |exe: &str, extra: &[String]| node::spawn(exe, 61, extra);
     let mut controllers = vec![
         node(env!("CARGO_BIN_EXE_pam_converter"), &[]),
         node(env!("CARGO_BIN_EXE_motor_stabilizer"), &[]),

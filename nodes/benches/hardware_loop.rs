@@ -11,6 +11,8 @@
 
 #[path = "common/netns.rs"]
 mod netns;
+#[path = "common/node.rs"]
+mod node;
 use pe_hybrid::hardware::frontend::BoardFrontEnd;
 use pe_hybrid::hardware::{Calibration, CommandPacket, SensorPacket, COMMAND_PACKET_LEN};
 use pe_hybrid::model::ModelParams;
@@ -97,19 +99,7 @@ fn full_path(seconds: f64) {
         .stderr(Stdio::null())
         .spawn()
         .expect("emulator starts");
-    let node = |exe: &str, extra: &[String]| {
-        Command::new(exe)
-            .env("ROS_DOMAIN_ID", "62")
-            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-            .arg("--ros-args")
-            .arg("--params-file")
-            .arg(param("pe_arm.yaml"))
-            .args(extra)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("node starts")
-    };
+    let node = |exe: &str, extra: &[String]| node::spawn(exe, 62, extra);
     let mut controllers = [
         node(env!("CARGO_BIN_EXE_pam_converter"), &[]),
         node(env!("CARGO_BIN_EXE_motor_stabilizer"), &[]),

@@ -15,6 +15,8 @@
 
 #[path = "common/netns.rs"]
 mod netns;
+#[path = "common/node.rs"]
+mod node;
 
 use pe_hybrid_msgs::*;
 use pe_hybrid_nodes::ros::args::RosArgs;
@@ -22,8 +24,8 @@ use pe_hybrid_nodes::ros::env::RosEnv;
 use pe_hybrid_nodes::ros::params::NoParams;
 use pe_hybrid_nodes::ros::RosNode;
 use ros2_client::Client;
-use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+
+use std::process::Child;
 use std::time::{Duration, Instant};
 
 const DOMAIN: u16 = 63;
@@ -31,18 +33,8 @@ const DOMAIN: u16 = 63;
 const LONG: f64 = 120.0;
 
 fn node(exe: &str, extra: &[&str]) -> Child {
-    let params = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../params/pe_arm.yaml");
-    Command::new(exe)
-        .env("ROS_DOMAIN_ID", DOMAIN.to_string())
-        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .arg("--ros-args")
-        .arg("--params-file")
-        .arg(&params)
-        .args(extra)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("node starts")
+    let extra: Vec<String> = extra.iter().map(|a| a.to_string()).collect();
+    node::spawn(exe, DOMAIN, &extra)
 }
 
 fn swing(preset: &str, duration: f64, frequency: f64, execute: bool) -> PlanTrajectoryRequest {

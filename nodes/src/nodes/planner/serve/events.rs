@@ -56,14 +56,7 @@ impl Planner {
         match crate::convert::suite_mismatch(&here, data) {
             Ok(d) => {
                 if let Some(d) = &d {
-                    let msg = format!("the planner's model differs from the plant bridge's: {d}; executions are refused until they agree");
-                    self.log.error(&msg);
-                    self.diag.report(
-                        DiagnosticStatus::ERROR,
-                        &msg,
-                        &[],
-                        self.arm.map_or(0.0, |a| a.stamp),
-                    );
+                    self.report_error(&format!("the planner's model differs from the plant bridge's: {d}; executions are refused until they agree"));
                 }
                 self.mismatch = d;
                 self.suite_seen = true;

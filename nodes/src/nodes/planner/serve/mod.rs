@@ -189,6 +189,13 @@ struct Planner {
 }
 
 impl Planner {
+    /// An error, to the log and to `/diagnostics` (stamped with the arm's latest time).
+    fn report_error(&mut self, msg: &str) {
+        self.log.error(msg);
+        let t = self.arm.map_or(0.0, |a| a.stamp);
+        self.diag.report(DiagnosticStatus::ERROR, msg, &[], t);
+    }
+
     fn new_id(&mut self) -> u64 {
         self.next_id += 1;
         self.next_id
@@ -364,16 +371,9 @@ impl Planner {
                 false
             }
             MpcOutput::Failed(e) => {
-                let msg = format!(
+                self.report_error(&format!(
                     "plan {id}: an MPC cycle failed ({e}); the execution ends through a controlled end"
-                );
-                self.log.error(&msg);
-                self.diag.report(
-                    DiagnosticStatus::ERROR,
-                    &msg,
-                    &[],
-                    self.arm.map_or(0.0, |a| a.stamp),
-                );
+                ));
                 true
             }
         }

@@ -137,14 +137,7 @@ impl Planner {
             g.cut(reason, t_s, None);
             g.note(&format!("no controlled end could be planned ({e})"));
         }
-        let msg = format!("{reason}: no controlled end could be planned ({e}); the plan in force runs on to its end");
-        self.log.error(&msg);
-        self.diag.report(
-            DiagnosticStatus::ERROR,
-            &msg,
-            &[],
-            self.arm.map_or(0.0, |a| a.stamp),
-        );
+        self.report_error(&format!("{reason}: no controlled end could be planned ({e}); the plan in force runs on to its end"));
         e
     }
 
