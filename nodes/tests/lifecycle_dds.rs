@@ -5,6 +5,9 @@
 //! rmw_fastrtps, and Cyclone). Like suite_dds.rs, ignored by a plain `cargo test`: run by
 //! tests/run_all.sh inside a network namespace with only `lo`.
 
+#[allow(dead_code)]
+mod common;
+
 use futures::{Stream, StreamExt};
 use pe_hybrid::lifecycle::{CallbackResult, Transition as T};
 use pe_hybrid_msgs::lifecycle::*;
@@ -364,17 +367,6 @@ async fn exercise(env: &pe_hybrid_nodes::ros::env::RosEnv) {
     managed.abort();
 }
 
-/// The participants of the test on `domain`, loopback only, with `rmw`'s service mapping.
-fn env(domain: u16, rmw: &str) -> pe_hybrid_nodes::ros::env::RosEnv {
-    pe_hybrid_nodes::ros::env::RosEnv::from_lookup(|k| match k {
-        "ROS_DOMAIN_ID" => Some(domain.to_string()),
-        "ROS_AUTOMATIC_DISCOVERY_RANGE" => Some("LOCALHOST".into()),
-        "RMW_IMPLEMENTATION" => Some(rmw.to_string()),
-        _ => None,
-    })
-    .expect("a valid test environment")
-}
-
 #[test]
 #[ignore = "starts DDS participants: run in a loopback-only network namespace (tests/run_all.sh)"]
 fn every_lifecycle_service_and_event_over_both_service_mappings() {
@@ -385,7 +377,7 @@ fn every_lifecycle_service_and_event_over_both_service_mappings() {
             .enable_all()
             .build()
             .unwrap();
-        rt.block_on(exercise(&env(domain, rmw)));
+        rt.block_on(exercise(&common::loopback_env(domain, Some(rmw))));
         eprintln!("{rmw}: ok");
     }
 }

@@ -18,9 +18,10 @@ pub struct PlanFollower {
 }
 
 /// What [`PlanFollower::advance`] did at a time.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Switch {
     /// The same plan (or none) as before.
+    #[default]
     None,
     /// The pending plan with this id took over from another plan (or from none).
     To(u64),

@@ -58,7 +58,7 @@ pub struct Advance {
     /// A plan taken before any joint state that had ended by the first one: dropped.
     pub dropped_unseen: Option<u64>,
     /// What the follower did at this step's time.
-    pub switch: Option<Switch>,
+    pub switch: Switch,
 }
 
 /// A controller's plan handling and law, with no I/O: the nodes and the offline closed loop
@@ -99,11 +99,6 @@ impl<L: StepLaw> ControllerStep<L> {
     /// The plan being followed, if any.
     pub fn current(&self) -> Option<&PlannedTrajectory> {
         self.follower.current()
-    }
-
-    /// The time of the last sample stepped, if any.
-    pub fn now(&self) -> Option<f64> {
-        self.now
     }
 
     /// An executable plan (or policy) as it arrives from the planner.
@@ -164,7 +159,7 @@ impl<L: StepLaw> ControllerStep<L> {
         {
             self.law.restart();
         }
-        report.switch = (switch != Switch::None).then_some(switch);
+        report.switch = switch;
         report
     }
 

@@ -101,6 +101,14 @@ fn level_of(s: Option<&str>) -> LogLevel {
     }
 }
 
+/// What a node's arguments resolve to before it starts.
+struct Resolved<P> {
+    names: NameResolver,
+    overrides: Vec<(String, String)>,
+    params: P,
+    flat: Flat,
+}
+
 impl<P: NodeParams> RosNode<P> {
     /// Starts the node from the process's argv and environment. Errors are one line naming
     /// the bad argument, variable, file or parameter. `--help` (or `-h`) before any ROS
@@ -132,15 +140,32 @@ impl<P: NodeParams> RosNode<P> {
         if !args.other.is_empty() {
             return None;
         }
-        let names = NameResolver::new(default_node, default_namespace, &args).ok()?;
+        Self::resolve(default_node, default_namespace, &args)
+            .ok()
+            .map(|r| r.params)
+    }
+
+    /// The node's names and its parameters (files, then `-p` overrides), from `args`.
+    fn resolve(
+        default_node: &str,
+        default_namespace: &str,
+        args: &RosArgs,
+    ) -> Result<Resolved<P>, String> {
+        let names =
+            NameResolver::new(default_node, default_namespace, args).map_err(|e| e.to_string())?;
         let overrides: Vec<(String, String)> = args
             .params_for(&names.node)
             .map(|p| (p.name.clone(), p.value.clone()))
             .collect();
         let fqn = names.fully_qualified_node();
-        params::load::<P>(&args.params_files, &overrides, &fqn, &names.node)
-            .ok()
-            .map(|(p, _)| p)
+        let (params, flat) = params::load(&args.params_files, &overrides, &fqn, &names.node)
+            .map_err(|e| e.to_string())?;
+        Ok(Resolved {
+            names,
+            overrides,
+            params,
+            flat,
+        })
     }
 
     /// Starts the node from parsed arguments and the process's environment.
@@ -162,16 +187,13 @@ impl<P: NodeParams> RosNode<P> {
         args: &RosArgs,
         env: RosEnv,
     ) -> Result<Self, String> {
-        let names =
-            NameResolver::new(default_node, default_namespace, args).map_err(|e| e.to_string())?;
-        let overrides: Vec<(String, String)> = args
-            .params_for(&names.node)
-            .map(|p| (p.name.clone(), p.value.clone()))
-            .collect();
+        let Resolved {
+            names,
+            overrides,
+            params: initial,
+            flat,
+        } = Self::resolve(default_node, default_namespace, args)?;
         let fqn = names.fully_qualified_node();
-        let (initial, flat): (P, Flat) =
-            params::load(&args.params_files, &overrides, &fqn, &names.node)
-                .map_err(|e| e.to_string())?;
         let use_sim_time = overrides
             .iter()
             .find(|(k, _)| k == "use_sim_time")

@@ -299,10 +299,8 @@ impl<L: ControlLaw> LoopCore<L> {
             )));
         }
         match a.switch {
-            Some(Switch::To(id)) => {
-                self.note(Note::Info(format!("plan {id} took over at t = {t:.3} s")))
-            }
-            Some(Switch::Finished(id)) => self.note(Note::Info(format!("plan {id} finished"))),
+            Switch::To(id) => self.note(Note::Info(format!("plan {id} took over at t = {t:.3} s"))),
+            Switch::Finished(id) => self.note(Note::Info(format!("plan {id} finished"))),
             _ => {}
         }
     }

@@ -98,8 +98,7 @@ impl Planner {
     /// A joint state: the arm's state for plans, the MPC and the goal; a goal waiting for
     /// rest is planned once the arm is there.
     pub(super) fn on_joint_state(&mut self, m: &JointState) {
-        let params = self.rn.params();
-        let Some((theta, theta_dot)) = crate::convert::joint_sample(m, &params.joint_name) else {
+        let Some((theta, theta_dot)) = crate::convert::joint_sample(m, &self.joint) else {
             return;
         };
         let a = ArmState {
@@ -128,6 +127,7 @@ impl Planner {
             let why = format!("the arm did not come to rest within {REST_WAIT} s (it moves with no plan in force): nothing was planned");
             self.end_waiting(GoalEndStatus::Aborted, EndReason::Aborted, &why);
         } else if self.waiting.is_some() && self.rest.at_rest() {
+            let params = self.rn.params();
             if let Some(why) = self.cannot_execute(&params) {
                 let why = format!("the arm came to rest, but {why}");
                 return self.end_waiting(GoalEndStatus::Aborted, EndReason::Aborted, &why);

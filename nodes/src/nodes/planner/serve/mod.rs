@@ -186,6 +186,9 @@ struct Planner {
     planning: Vec<PendingPlan>,
     /// `~/plan` replies to send.
     replies: Vec<(RmwRequestId, PlanTrajectoryResponse)>,
+    /// The joint planned for (`joint_name`, fixed at start-up): read on every joint state
+    /// without a copy of the parameters.
+    joint: String,
 }
 
 impl Planner {
@@ -300,9 +303,8 @@ impl Planner {
     where
         S: futures::Stream<Item = Result<(JointState, X), E>> + Unpin,
     {
-        let joint = self.rn.params().joint_name;
         while let Some(Some(Ok((m, _)))) = js.next().now_or_never() {
-            let sample = crate::convert::joint_sample(&m, &joint);
+            let sample = crate::convert::joint_sample(&m, &self.joint);
             if let (Some(a), Some((theta, rate))) = (self.arm.as_mut(), sample) {
                 let t = to_seconds(&m.header.stamp);
                 if t >= a.stamp {
@@ -556,7 +558,9 @@ pub async fn run() -> Result<(), NodeError> {
         solving: None,
         planning: Vec::new(),
         replies: Vec::new(),
+        joint: String::new(),
     };
+    p.joint = p.rn.params().joint_name;
     let mut mpc_rx: Option<MpcOutputs> = None;
     p.diag.report(DiagnosticStatus::OK, "ready", &[], 0.0);
     let mut feedback =

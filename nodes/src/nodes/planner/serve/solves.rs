@@ -28,12 +28,19 @@ pub(super) struct PendingExecution {
     pub(super) solver: Option<pe_hybrid::ilqg::Settings>,
 }
 
-impl PendingExecution {
-    pub(super) fn who(&self) -> String {
-        match &self.asker {
+impl Asker {
+    /// Who waits, for the log and the replies.
+    fn who(&self) -> String {
+        match self {
             Asker::Goal(h) => format!("goal {:?}", h.goal_id()),
             Asker::Service(..) => "a ~/plan request".into(),
         }
+    }
+}
+
+impl PendingExecution {
+    pub(super) fn who(&self) -> String {
+        self.asker.who()
     }
 }
 
@@ -83,10 +90,7 @@ impl Planner {
         let splice = self.in_force(t_guess);
         let x0 = self.state_at(t_guess);
         let swing = swing_of(&request);
-        let who = match &asker {
-            Asker::Goal(h) => format!("goal {:?}", h.goal_id()),
-            Asker::Service(..) => "a ~/plan request".into(),
-        };
+        let who = asker.who();
         self.drop_solving(
             GoalEndStatus::Aborted,
             EndReason::Preempted,
